@@ -1,0 +1,106 @@
+"""Tests of the method-of-lines peer solver ``mol_chute`` (fast: a few seconds in total).
+
+The agreement test between this peer solver and feseg itself lives in ``tests/`` of the
+main package (the lead writes it); here the peer is only checked against exact results.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from benchmarks.baselines.mol_chute import MU_M, MU_S, ChuteModel, I0, solve
+
+THETA = np.radians(25.0)
+
+
+def _a(inertial: float) -> float:
+    return (0.35 - 0.27 * inertial) / 3.0
+
+
+def _i_theta(theta: float) -> float:
+    """Uniform steady inertial number: mu(I) = tan(th) / (1 - a(I) tan(th))."""
+
+    def residual(inertial: float) -> float:
+        mu = MU_S + (MU_M - MU_S) * inertial / (inertial + I0)
+        return mu * (1.0 - _a(inertial) * np.tan(theta)) - np.tan(theta)
+
+    return brentq(residual, 1e-6, 1.0, xtol=1e-14)
+
+
+def test_plug_acceleration_at_rest() -> None:
+    """At t = 0+ the layer away from the base accelerates at g (sin - mu_s cos (1 - a(0) tan))."""
+    n = 40
+    model = ChuteModel(
+        theta=THETA, ratios=np.array([2.0, 1.0]), n=n, c=3.0, b=0.041, eps=1e-4,
+        p_floor=1e-10, n_fixed_point=4,
+    )
+    u = model.join(np.full((2, n), 0.5), np.zeros(n))
+    dudt = model.rhs(0.0, u, 24.0, None, None)
+    expected = np.sin(THETA) - MU_S * np.cos(THETA) * (1.0 - _a(0.0) * np.tan(THETA))
+    assert expected == pytest.approx(0.1080, abs=5e-5)
+    np.testing.assert_allclose(dudt[n + 2 :], expected, rtol=1e-4)  # velocity block
+    np.testing.assert_allclose(dudt[:n], 0.0, atol=1e-12)  # no shear: no segregation
+
+
+def test_monodisperse_bagnold_steady_state() -> None:
+    """Steady monodisperse flow is the Bagnold profile with the anisotropy factor."""
+    i_th = _i_theta(THETA)
+    assert i_th == pytest.approx(0.1874, abs=1e-4)
+    phi = 0.59 - 0.16 * i_th
+    h = 24.0 * 0.59 / phi
+    coef = (2.0 / 3.0) * i_th * np.sqrt(phi * np.cos(THETA) * (1.0 - _a(i_th) * np.tan(THETA)))
+    assert coef * h**1.5 == pytest.approx(10.22 * (h / 24.0) ** 1.5, rel=1e-3)
+
+    res = solve(
+        density_ratios=(1.0,), composition=(1.0,), t_end=1500.0, cells=50,
+        h_update_interval=10.0,
+    )
+    assert res["h"][-1] == pytest.approx(h, rel=1e-5)
+    exact = coef * (h**1.5 - (h - res["y"]) ** 1.5)
+    np.testing.assert_allclose(res["v"], exact, rtol=1e-3, atol=1e-3)
+    assert res["v"][-1] == pytest.approx(coef * h**1.5, rel=0.01)  # surface velocity, 1 %
+    assert res["v_avg"][-1] == pytest.approx(0.6 * coef * h**1.5, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    ("ratios", "composition", "initial"),
+    [((1.0, 2.0), (0.3, 0.7), "light_base"), ((3.0, 1.0, 2.0), (0.2, 0.5, 0.3), "mixed")],
+)
+def test_species_volume_conservation(
+    ratios: tuple[float, ...], composition: tuple[float, ...], initial: str
+) -> None:
+    """Zero-flux walls and the h update (nodal values kept) conserve mean(f_i) exactly."""
+    res = solve(
+        density_ratios=ratios, composition=composition, initial=initial, t_end=300.0,
+        cells=40, h_update_interval=5.0,
+    )
+    mean_f = res["f_hist"].mean(axis=2)
+    np.testing.assert_allclose(mean_f, mean_f[0][None, :], rtol=0.0, atol=1e-8)
+    np.testing.assert_allclose(res["f_hist"].sum(axis=1), 1.0, atol=1e-12)
+    if initial == "mixed":
+        np.testing.assert_allclose(mean_f[0], composition, atol=1e-12)
+    assert res["f"].min() > -1e-6
+    # segregation has started: the heaviest species sits lowest
+    assert np.argmin(res["ycom"][-1]) == int(np.argmax(ratios))
+
+
+def test_binary_centre_of_mass_near_exact_steady_value() -> None:
+    """R = 2, c = 3, 25 deg, 50/50 mixed: heavy y_com/h at t = 6000 near 0.287 (exact steady)."""
+    res = solve(t_end=6000.0, cells=100, h_update_interval=20.0, output_times=[0.0, 6000.0])
+    h = res["h"][-1]
+    ycom_l, ycom_h = res["ycom"][-1]
+    assert ycom_h / h == pytest.approx(0.287, abs=0.01)
+    assert ycom_l / h == pytest.approx(1.0 - 0.287, abs=0.01)
+    assert res["ycom"][0] == pytest.approx([0.5 * 24.0, 0.5 * 24.0], rel=1e-3)
+
+
+def test_lagged_pressure_matches_coupled() -> None:
+    """Freezing the column mass over an h-interval changes the transient negligibly."""
+    kwargs = dict(t_end=200.0, cells=30, h_update_interval=1.0, output_times=[50.0, 200.0])
+    lag = solve(pressure="lagged", **kwargs)
+    cpl = solve(pressure="coupled", **kwargs)
+    np.testing.assert_allclose(lag["v_avg"], cpl["v_avg"], rtol=2e-3)
+    np.testing.assert_allclose(lag["ycom"], cpl["ycom"], rtol=1e-4)
+    np.testing.assert_allclose(lag["h"], cpl["h"], rtol=1e-4)

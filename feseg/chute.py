@@ -1,0 +1,319 @@
+"""The periodic inclined chute: the x- and z-invariant (1D, depth-resolved) model.
+
+Unknowns on the interval [0, h] (y normal to the base), in ONE mixed space:
+
+* u = (v_x,)            continuous Lagrange of degree k,
+* f = (f_1..f_{N-1})     continuous Lagrange of degree k (f_N = 1 - sum f_i),
+* sigma                  continuous Lagrange of degree k, the lithostatic normal stress
+                         sigma_yy (the weight of the layer above, times g cos(theta)).
+
+All closures are implicit and enter one Newton system with the exact (UFL-derived) Jacobian:
+
+* gdot = sqrt(2 D:D + eps^2), D = sym(grad u) (the x-z-invariant kinematics of
+  :mod:`feseg.kinematics`), I = gdot d sqrt(rho_mix / P), mu(I), phi(I), a(I);
+* deviatoric stress tau = mu(I) P D / (gdot / 2), i.e. tau_xy = mu P v'/sqrt(v'^2 + eps^2);
+* sigma solves the lithostatic balance d sigma/dy = -phi(I) rho_mix g cos(theta), sigma(h) = 0
+  (least squares, :func:`feseg.forms.lithostatic_residual`), and P = (1 - a(I) tan(theta)) sigma
+  (:func:`feseg.rheology.pressure_from_normal_stress`), so that P, I and phi are consistent at
+  every Newton iterate (nothing is lagged). The cost is one extra scalar field (k cells + 1
+  unknowns) whose column coupling the direct solver handles; the Jacobian stays exact;
+* segregation velocity and diffusivity of :mod:`feseg.segregation`.
+
+The layer height h(t) = h_min phi_max / mean(phi) is applied, as in the paper, by rescaling the
+grid (the nodal values are kept): the geometry is scaled before each step to the h of the
+predicted state, so species volume sum_nodes ~ int f dy / h is conserved exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import basix.ufl
+import dolfinx
+import dolfinx.fem.petsc
+import numpy as np
+import ufl
+from dolfinx import fem, mesh
+
+from feseg import kinematics, rheology, segregation
+from feseg.forms import lithostatic_residual, momentum_residual, species_residual
+from feseg.params import Config
+
+MESH_AXES = ("y",)
+VELOCITY_AXES = ("x",)
+
+
+@dataclass
+class Closures:
+    """UFL expressions of every derived field, for one mixed Function."""
+
+    u: object
+    f: list  # all N concentrations (the last is 1 - sum of the others)
+    P: object
+    shear_rate: object
+    I: object
+    mu: object
+    phi: object
+    a: object
+    rho_mix: object
+    rho_b: object
+    tau: object
+    tau_xy: object
+    sigma: object
+    inv_eta: object
+    fluxes: list  # J_i for the N-1 unknown species
+
+
+def interval_mesh(comm: MPI.Comm, cells: int, h: float, grading: float) -> mesh.Mesh:
+    """Interval [0, h]; ``grading`` g in [0, 1) refines towards the free surface with the map
+    y = h [(1 - g) xi + g (1 - (1 - xi)^2)] (cell size near y = h shrinks by 1 - g)."""
+    msh = mesh.create_interval(comm, cells, [0.0, h], ghost_mode=mesh.GhostMode.shared_facet)
+    if grading > 0:
+        xi = msh.geometry.x[:, 0] / h
+        msh.geometry.x[:, 0] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
+    return msh
+
+
+class ChuteModel:
+    """Spaces, closures, residual and solver for the 1D chute, built once and reused."""
+
+    def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD, prefix: str = "feseg_chute_"):
+        self.cfg = cfg
+        self.comm = comm
+        self.N = cfg.n_species
+        self.masses = [float(m) for m in cfg.masses]
+        nu, rh = cfg.sections["numerics"], cfg.sections["rheology"]
+        self.k = k = nu["degree"]
+        self.h_ref = cfg["chute.h_min"]
+        self.h = self.h_ref
+        self.msh = interval_mesh(comm, nu["cells"], self.h_ref, nu["surface_grading"])
+        self._x_ref = self.msh.geometry.x[:, 0].copy()
+        cell = self.msh.basix_cell()
+        elems = [basix.ufl.element("Lagrange", cell, k, shape=(1,))]
+        if self.N > 1:
+            elems.append(basix.ufl.element("Lagrange", cell, k, shape=(self.N - 1,)))
+        elems.append(basix.ufl.element("Lagrange", cell, k))
+        self.W = fem.functionspace(self.msh, basix.ufl.mixed_element(elems))
+        self.w = fem.Function(self.W, name="state")
+        self.w_n = fem.Function(self.W)  # u_n
+        self.w_nm1 = fem.Function(self.W)  # u_{n-1}
+        self.w_tmp = fem.Function(self.W)  # interpolated states for output
+        # BDF weights: du/dt = a0 u + a1 u_n + a2 u_{n-1}
+        self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
+
+        # index maps of the sub-fields into the local (owned + ghost) array
+        self.idx_u = self.W.sub(0).collapse()[1]
+        self.idx_f = np.asarray(self.W.sub(1).collapse()[1]) if self.N > 1 else None
+        self.idx_sigma = self.W.sub(self.W.num_sub_spaces - 1).collapse()[1]
+        self.theta = cfg.theta
+        self.tan = math.tan(self.theta)
+
+        cl = self.closures(self.w)
+        cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
+        tests = ufl.TestFunctions(self.W)
+        dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
+        a0, a1, a2 = self.alpha
+        g3 = (math.sin(self.theta), -math.cos(self.theta), 0.0)
+        gravity_u = ufl.as_vector([g3[kinematics.AXES.index(a)] for a in VELOCITY_AXES])
+        normal_up = ufl.as_vector([1.0])  # e_y in the mesh axes
+        w_u = tests[0]
+        u_t = a0 * cl.u + a1 * cl_n.u + a2 * cl_nm1.u
+        grad_w = kinematics.velocity_gradient(w_u, MESH_AXES, VELOCITY_AXES)
+        F = momentum_residual(cl.rho_b, u_t, gravity_u, w_u, cl.tau, grad_w, dx)
+        if self.N > 1:
+            w_f = tests[1]
+            for i in range(self.N - 1):
+                f_t = a0 * cl.f[i] + a1 * cl_n.f[i] + a2 * cl_nm1.f[i]
+                # the mixture velocity (u_x,) has no component in the mesh plane (y)
+                F += species_residual(f_t, cl.f[i], w_f[i], cl.fluxes[i], None, dx)
+        q = tests[-1]
+        weight = cl.rho_b * math.cos(self.theta)
+        F += lithostatic_residual(cl.sigma, q, weight, normal_up, dx)
+        self.F = F
+
+        # no slip at the base
+        fdim = self.msh.topology.dim - 1
+        base = mesh.locate_entities_boundary(self.msh, fdim, lambda x: np.isclose(x[0], 0.0))
+        V0, _ = self.W.sub(0).collapse()
+        zero = fem.Function(V0)
+        dofs = fem.locate_dofs_topological((self.W.sub(0), V0), fdim, base)
+        top = mesh.locate_entities_boundary(self.msh, fdim,
+                                            lambda x: np.isclose(x[0], self.h_ref))
+        sub_s = self.W.sub(self.W.num_sub_spaces - 1)
+        Vs, _ = sub_s.collapse()
+        dofs_s = fem.locate_dofs_topological((sub_s, Vs), fdim, top)
+        self.bcs = [fem.dirichletbc(zero, dofs, self.W.sub(0)),
+                    fem.dirichletbc(fem.Function(Vs), dofs_s, sub_s)]
+
+        opts = {
+            "snes_type": "newtonls",
+            "snes_linesearch_type": "bt",
+            "snes_atol": nu["snes_atol"],
+            "snes_rtol": nu["snes_rtol"],
+            "snes_stol": 1e-12,
+            "snes_max_it": nu["snes_max_it"],
+            "snes_force_iteration": True,
+            "snes_divergence_tolerance": -1,
+            "ksp_type": "preonly",
+            "pc_type": "lu",
+            "pc_factor_mat_solver_type": _direct_solver(),
+        }
+        self.prefix = prefix
+        self.problem = dolfinx.fem.petsc.NonlinearProblem(
+            F, self.w, bcs=self.bcs, petsc_options_prefix=prefix, petsc_options=opts
+        )
+        self.snes = self.problem.solver
+        self._build_diagnostics(dx)
+
+    # ------------------------------------------------------------------ closures
+    def closures(self, w: fem.Function, light: bool = False) -> Closures:
+        """Every derived field of the state ``w`` (see the module docstring)."""
+        cfg = self.cfg
+        rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
+        parts = ufl.split(w)
+        u, sigma = parts[0], parts[-1]
+        if self.N > 1:
+            fu = [parts[1][i] for i in range(self.N - 1)]
+            f = [*fu, 1.0 - sum(fu)]
+        else:
+            f = [1.0 + 0.0 * sigma]
+        if light:
+            return Closures(u, f, *([None] * 13))
+        L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
+        D = kinematics.strain_rate(L)
+        gdot = kinematics.shear_rate(D, rh["shear_rate_eps"])
+        m_mix = segregation.mixture_mass(f, self.masses)
+        rho_mix = segregation.mixture_density(f, self.masses)
+        P = rheology.pressure_from_normal_stress(
+            sigma, gdot, rho_mix, self.tan, rh["anisotropy"], rh["a_constant"], rh["pressure_min"])
+        P_eff = rheology.smooth_max(P, rh["pressure_min"])
+        I = rheology.inertial_number(gdot, P_eff, rho_mix)
+        mu = rheology.friction_coefficient(I, rh["mu_s"], rh["mu_m"], rh["I0"])
+        phi = rheology.packing_fraction(I, rh["phi_max"], rh["beta"])
+        a = rheology.anisotropy(I, rh["anisotropy"], rh["a_constant"])
+        tau = 2.0 * mu * P_eff / gdot * D
+        inv_eta = segregation.inverse_viscosity(gdot, mu, P_eff, sg["pressure_floor"])
+        normal_up = ufl.as_vector([1.0])
+        Dif = segregation.diffusivity(gdot, sg["b"])
+        fluxes = []
+        for i in range(self.N - 1):
+            seg = segregation.segregation_flux(i, f, self.masses, inv_eta, math.cos(self.theta),
+                                               sg["c"])
+            fluxes.append(segregation.species_flux(seg, Dif, normal_up, ufl.grad(f[i])))
+        return Closures(u, f, P, gdot, I, mu, phi, a, rho_mix, phi * rho_mix, tau, tau[0, 1],
+                        sigma, inv_eta, fluxes)
+
+    # ------------------------------------------------------------------ geometry
+    def set_height(self, h: float) -> None:
+        """Rescale the grid to [0, h] keeping nodal values (the paper's h update)."""
+        self.msh.geometry.x[:, 0] = self._x_ref * (h / self.h_ref)
+        self.h = h
+
+    # ------------------------------------------------------------------ solve
+    def solve(self) -> tuple[int, int, int]:
+        """One Newton solve from the current ``w``; returns (reason, newton its, linear its)."""
+        self.problem.solve()
+        reason = self.snes.getConvergedReason()
+        its = self.snes.getIterationNumber()
+        lits = self.snes.getLinearSolveIterations()
+        return reason, its, lits
+
+    # ------------------------------------------------------------------ diagnostics
+    def _build_diagnostics(self, dx: ufl.Measure) -> None:
+        cl = self.closures(self.w_tmp)
+        y = ufl.SpatialCoordinate(self.msh)[0]
+        forms = [1.0 * dx(domain=self.msh), cl.u[0] * dx, cl.phi * dx]
+        for fi in cl.f:
+            forms += [cl.phi * fi * dx, y * cl.phi * fi * dx, fi * dx]
+        self._scalar_forms = [fem.form(F) for F in forms]
+        # vertex values of the profile fields
+        self.V1 = fem.functionspace(self.msh, ("Lagrange", 1))
+        pts = self.V1.element.interpolation_points
+        fields = {"v_x": cl.u[0], "P": cl.P, "tau": cl.tau_xy, "I": cl.I, "phi": cl.phi,
+                  "rho_mix": cl.rho_mix}
+        for name, fi in zip(self.cfg.names, cl.f, strict=True):
+            fields[f"f_{name}"] = fi
+        self.out_funcs = {n: fem.Function(self.V1, name=n) for n in fields}
+        self._exprs = {n: fem.Expression(e, pts) for n, e in fields.items()}
+        n_owned = self.V1.dofmap.index_map.size_local
+        xi = self._x_ref_dofs = self.V1.tabulate_dof_coordinates()[:n_owned, 0] / self.h_ref
+        all_xi = self.comm.gather(xi, root=0)
+        self._n_owned = n_owned
+        if self.comm.rank == 0:
+            cat = np.concatenate(all_xi)
+            self._order = np.argsort(cat, kind="stable")
+            self.xi = cat[self._order]
+        else:
+            self._order, self.xi = None, None
+        # the top velocity dof for v_surface
+        top = np.flatnonzero(np.isclose(xi, 1.0))
+        self._top = int(top[0]) if top.size else -1
+
+    def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
+        """h, v_avg, v_surface, mean phi and for each species y_com and mean f (from ``w_tmp``)."""
+        if state is not None:
+            self.w_tmp.x.array[:] = state
+        vals = np.array([fem.assemble_scalar(F) for F in self._scalar_forms])
+        vals = self.comm.allreduce(vals, op=MPI.SUM)
+        length, vint, phiint = vals[:3]
+        out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length}
+        fem_v1 = self.out_funcs["v_x"]
+        fem_v1.interpolate(self._exprs["v_x"])
+        vs = fem_v1.x.array[self._top] if self._top >= 0 else -np.inf
+        out["v_surface"] = self.comm.allreduce(vs, op=MPI.MAX)
+        for i, name in enumerate(self.cfg.names):
+            m0, m1, fint = vals[3 + 3 * i: 6 + 3 * i]
+            out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
+            out[f"mean_f_{name}"] = fint / length
+        return out
+
+    def profiles(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+        """Gathered, depth-sorted vertex values of every profile field (rank 0; else None)."""
+        if state is not None:
+            self.w_tmp.x.array[:] = state
+        data = {}
+        for n, e in self._exprs.items():
+            fn = self.out_funcs[n]
+            fn.interpolate(e)
+            data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)
+        if self.comm.rank != 0:
+            return None
+        res = {n: np.concatenate(v)[self._order] for n, v in data.items()}
+        res["y"] = self.xi * self.h
+        return res
+
+    # ------------------------------------------------------------------ state access
+    def species_values(self, arr: np.ndarray) -> np.ndarray:
+        """Nodal values of all N species, shape (n_nodes, N), from a state array."""
+        if self.N == 1:
+            return np.ones((1, 1))
+        fu = arr[self.idx_f].reshape(-1, self.N - 1)
+        return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
+
+    def velocity_values(self, arr: np.ndarray) -> np.ndarray:
+        """Nodal values of v_x."""
+        return arr[self.idx_u]
+
+
+def _direct_solver() -> str:
+    """MUMPS if PETSc has it, else SuperLU_dist, else PETSc's own LU."""
+    for pkg in ("mumps", "superlu_dist"):
+        if PETSc.Sys().hasExternalPackage(pkg):
+            return pkg
+    return "petsc"
+
+
+SNES_REASONS = {
+    getattr(PETSc.SNES.ConvergedReason, n): n
+    for n in dir(PETSc.SNES.ConvergedReason)
+    if not n.startswith("_") and isinstance(getattr(PETSc.SNES.ConvergedReason, n), int)
+}
+
+
+def reason_name(reason: int) -> str:
+    """PETSc's name for a SNES converged reason."""
+    return SNES_REASONS.get(reason, str(reason))

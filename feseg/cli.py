@@ -1,0 +1,92 @@
+"""Command line: ``feseg run CONFIG.toml [--set section.key=value ...] [--out DIR] [--resume]``
+and ``feseg plot DIR``.
+
+User errors (bad config, unreadable files) print one line naming the key and exit with
+status 2, without a traceback; numerical failures exit with status 3 and keep the outputs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from mpi4py import MPI
+
+from feseg.params import ConfigError, load_config
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="feseg", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a chute case from a TOML config")
+    r.add_argument("config", type=Path)
+    r.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="SECTION.KEY=VALUE", help="override a config key (repeatable)")
+    r.add_argument("--out", type=Path, default=None, help="output folder (default out/<config>)")
+    r.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.h5")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--plot", action="store_true", help="make the plots at the end")
+    r.add_argument("-v", "--verbose", action="store_true", help="log every rejected step")
+    pl = sub.add_parser("plot", help="make PNG figures from a run folder")
+    pl.add_argument("outdir", type=Path)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``feseg`` console script."""
+    args = _parser().parse_args(argv)
+    comm = MPI.COMM_WORLD
+    logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False) else logging.WARNING,
+                        format="feseg: %(message)s")
+    try:
+        if args.cmd == "run":
+            return _run(args, comm)
+        return _plot(args.outdir)
+    except ConfigError as e:
+        if comm.rank == 0:
+            print(f"feseg: config error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace, comm: MPI.Comm) -> int:
+    from feseg.run import SimulationError, simulate
+
+    cfg = load_config(args.config, args.overrides)
+    out = args.out or Path("out") / args.config.stem
+    try:
+        res = simulate(cfg, out, comm=comm, resume=args.resume, progress=not args.quiet)
+    except SimulationError as e:
+        if comm.rank == 0:
+            print(f"feseg: numerical failure: {e}\nfeseg: outputs written so far are in {out}",
+                  file=sys.stderr)
+        return 3
+    if comm.rank == 0:
+        s = res.stats
+        final = res.rows[-1] if res.rows else {}
+        ycom = "  ".join(f"ycom_{n} = {final.get(f'ycom_{n}', float('nan')):.3f}"
+                         for n in cfg.names)
+        print(f"feseg: t = {res.t:g} in {s.steps} steps ({s.rejected} rejected), "
+              f"{s.newton_its} Newton its; setup+JIT {s.setup_s:.2f} s, solve {s.solve_s:.2f} s, "
+              f"output {s.output_s:.2f} s\nfeseg: {ycom}  v_avg = {final.get('v_avg', 0):.3f}"
+              f"\nfeseg: outputs in {out}")
+    if args.plot and comm.rank == 0:
+        _plot(out)
+    return 0
+
+
+def _plot(outdir: Path) -> int:
+    if MPI.COMM_WORLD.rank != 0:
+        return 0
+    if not (outdir / "diagnostics.csv").exists():
+        raise ConfigError("outdir", f"{outdir} holds no diagnostics.csv (is it a feseg run?)")
+    from feseg.plotting import plot_run
+
+    for p in plot_run(outdir):
+        print(f"feseg: wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""Weak forms shared by every dimension.
+
+Momentum (the pressure term -p div w is absent where P is a column integral, as in 1D):
+
+    int rho_b (du/dt - g) . w dx + int tau : grad(w) dx = 0,   tau = mu(I) P D / (gdot / 2)
+
+Species i (advection by the in-plane mixture velocity plus segregation and diffusion, no flux
+through any boundary):
+
+    int (df_i/dt) w_i dx - int (u f_i + J_i) . grad(w_i) dx = 0
+
+Lithostatic normal stress (the 1D closure of the y-momentum balance): sigma = sigma_yy obeys
+d sigma/dn = -rho_b g cos(theta) with sigma = 0 at the free surface (Dirichlet). It is a first-
+order ODE; its least-squares Galerkin form
+
+    int (d sigma/dn + rho_b g cos(theta)) dq/dn dx = 0   for all q with q(h) = 0
+
+makes, for continuous P1, every cell balance exact: sigma_j - sigma_{j+1} = int_K rho_b g cos(theta)
+(no odd-even decoupling, unlike the plain Galerkin form of a first-order equation).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import ufl
+
+
+def momentum_residual(
+    rho_b: Any, u_t: Any, gravity: Any, w: Any, tau: Any, grad_w: Any, dx: Any
+) -> Any:
+    """R_u(w) = int rho_b (u_t - g) . w dx + int tau : grad(w) dx."""
+    return ufl.inner(rho_b * (u_t - gravity), w) * dx + ufl.inner(tau, grad_w) * dx
+
+
+def species_residual(f_t: Any, f: Any, w: Any, flux: Any, u_plane: Any | None, dx: Any) -> Any:
+    """R_f(w) = int f_t w dx - int (u f + J) . grad(w) dx  (zero total flux on the boundary)."""
+    total = flux if u_plane is None else flux + u_plane * f
+    return f_t * w * dx - ufl.inner(total, ufl.grad(w)) * dx
+
+
+def lithostatic_residual(sigma: Any, q: Any, weight: Any, normal_up: Any, dx: Any) -> Any:
+    """Least-squares residual of d sigma/dn = -weight: int (sigma_n + weight) q_n dx."""
+    dn = lambda z: ufl.dot(ufl.grad(z), normal_up)  # noqa: E731
+    return (dn(sigma) + weight) * dn(q) * dx

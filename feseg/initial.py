@@ -1,0 +1,106 @@
+"""Initial states: concentration profiles and velocity, as functions of y in [0, h].
+
+* ``mixed``: f_i = composition_i;
+* ``heavy-near-base`` / ``light-near-base``: layers ordered by density (decreasing / increasing
+  from the base), layer i of thickness composition_i h, joined by sigmoids
+  s(y) = 1 / (1 + exp(-(y - y_k) / w)) of width w = ``mixture.interface_width`` (w = 0: steps);
+* a CSV path with columns y, f_1..f_N (header row optional), interpolated linearly in y/y_max.
+
+Velocity: ``rest`` (v = 0) or ``bagnold``, the steady monodisperse profile
+v(y) = (2/3) I_theta sqrt(phi g cos(theta) (1 - a tan(theta))) [h^1.5 - (h - y)^1.5].
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from feseg import rheology
+from feseg.params import Config, ConfigError
+
+
+def _sigmoid(z: np.ndarray, w: float) -> np.ndarray:
+    if w == 0:
+        return (z > 0).astype(float) + 0.5 * (z == 0)
+    return 0.5 * (1.0 + np.tanh(z / (2.0 * w)))
+
+
+def layered(y: np.ndarray, h: float, composition: np.ndarray, order: np.ndarray,
+            width: float) -> np.ndarray:
+    """Species layers stacked from the base in ``order``, with sigmoid interfaces; (N, n)."""
+    N = len(composition)
+    f = np.zeros((N, y.size))
+    bounds = np.concatenate([[0.0], np.cumsum(composition[order])]) * h
+    for k, i in enumerate(order):
+        lower = np.ones_like(y) if k == 0 else _sigmoid(y - bounds[k], width)
+        upper = np.ones_like(y) if k == N - 1 else 1.0 - _sigmoid(y - bounds[k + 1], width)
+        f[i] = lower * upper
+    return f / f.sum(axis=0)
+
+
+def read_profile(path: str | Path, n_species: int) -> tuple[np.ndarray, np.ndarray]:
+    """Read a CSV y, f_1..f_N; returns (y, f (N, n)). Raises ConfigError if unreadable."""
+    try:
+        raw = np.genfromtxt(path, delimiter=",", dtype=float)
+    except (OSError, ValueError) as e:
+        raise ConfigError("mixture.initial", f"cannot read profile {path}: {e}") from e
+    raw = np.atleast_2d(raw)
+    raw = raw[~np.isnan(raw).any(axis=1)]
+    if raw.ndim != 2 or raw.shape[1] != n_species + 1 or raw.shape[0] < 2:
+        raise ConfigError(
+            "mixture.initial",
+            f"profile {path} must have {n_species + 1} numeric columns y,f_1..f_{n_species} "
+            f"and at least 2 rows",
+        )
+    y, f = raw[:, 0], raw[:, 1:].T
+    if np.any(np.diff(y) <= 0):
+        raise ConfigError("mixture.initial", f"profile {path}: y must increase strictly")
+    if np.any(f < -1e-9) or np.any(f > 1 + 1e-9) or np.any(np.abs(f.sum(axis=0) - 1) > 1e-3):
+        raise ConfigError("mixture.initial",
+                          f"profile {path}: each f_i must lie in [0, 1] and sum to 1 per row")
+    return y, f
+
+
+def concentrations(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
+    """Initial f_i(y) for all N species, shape (N, len(y))."""
+    mix = cfg.sections["mixture"]
+    comp = np.asarray(mix["composition"])
+    kind = mix["initial"]
+    N = cfg.n_species
+    if kind == "mixed":
+        return np.repeat(comp[:, None], y.size, axis=1)
+    if kind in ("heavy-near-base", "light-near-base"):
+        order = np.argsort(cfg.masses, kind="stable")
+        if kind == "heavy-near-base":
+            order = order[::-1]
+        return layered(y, h, comp, order, mix["interface_width"])
+    yd, fd = read_profile(kind, N)
+    s = y / h * yd.max()
+    f = np.array([np.interp(s, yd, fi) for fi in fd])
+    return f / f.sum(axis=0)
+
+
+def profile_composition(cfg: Config) -> np.ndarray:
+    """Depth-mean composition implied by the initial profile (used to check conservation)."""
+    y = np.linspace(0.0, 1.0, 2001)
+    return np.trapezoid(concentrations(cfg, y, 1.0), y, axis=1)
+
+
+def steady_state(cfg: Config) -> tuple[float, float, float]:
+    """(I_theta, phi_theta, a_theta) of uniform steady flow at the config's inclination."""
+    rh = cfg.sections["rheology"]
+    I = rheology.steady_inertial_number(cfg.theta, rh["mu_s"], rh["mu_m"], rh["I0"],
+                                        rh["anisotropy"], rh["a_constant"])
+    phi = rheology.packing_fraction(I, rh["phi_max"], rh["beta"])
+    a = rheology.anisotropy(I, rh["anisotropy"], rh["a_constant"])
+    return I, float(phi), float(a)
+
+
+def bagnold_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
+    """Steady monodisperse v(y) = (2/3) I sqrt(phi g cos(theta)(1 - a tan(theta))) [..]."""
+    I, phi, a = steady_state(cfg)
+    th = cfg.theta
+    k = (2.0 / 3.0) * I * math.sqrt(phi * math.cos(th) * (1.0 - a * math.tan(th)))
+    return k * (h**1.5 - np.clip(h - y, 0.0, None) ** 1.5)

@@ -1,0 +1,124 @@
+"""Files a run writes (rank 0 only, each flushed or closed as soon as it is written):
+
+* ``diagnostics.csv``: one row per ``output.every``;
+* ``profiles.h5``: ``/raw/<k>`` and ``/avg/<k>`` groups (attribute ``t``) with datasets y, f_<name>,
+  v_x, P, tau, I, phi, rho_mix; ``/spacetime`` with t, h, xi and f_<name> (n_t, n_y) appended at
+  every diagnostics row;
+* ``fields.xdmf`` (+ .h5): the time series for ParaView (written by all ranks);
+* ``checkpoint.h5``: the solver state (see :mod:`feseg.run`).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+
+class DiagnosticsCSV:
+    """Append-only CSV with a fixed header; flushed after every row."""
+
+    def __init__(self, path: Path, columns: list[str], resume_t: float | None = None):
+        self.path, self.columns = path, columns
+        if resume_t is not None and path.exists():
+            rows = list(csv.reader(path.open()))
+            keep = [r for r in rows[1:] if r and float(r[0]) <= resume_t + 1e-9]
+            self._fh = path.open("w", newline="")
+            self._w = csv.writer(self._fh)
+            self._w.writerow(columns)
+            self._w.writerows(keep)
+        else:
+            self._fh = path.open("w", newline="")
+            self._w = csv.writer(self._fh)
+            self._w.writerow(columns)
+        self._fh.flush()
+
+    def write(self, row: dict) -> None:
+        """Write one row (missing columns are left empty)."""
+        self._w.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        self._fh.flush()
+
+    def close(self) -> None:
+        """Close the file."""
+        self._fh.close()
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, float):
+        return f"{v:.10g}"
+    return str(v)
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a diagnostics CSV into columns of floats."""
+    with Path(path).open() as fh:
+        rows = list(csv.reader(fh))
+    header, data = rows[0], np.array([[float(x) for x in r] for r in rows[1:] if r])
+    data = data.reshape(-1, len(header))
+    return {c: data[:, i] for i, c in enumerate(header)}
+
+
+class ProfileStore:
+    """profiles.h5: raw and averaged profiles plus the space-time record."""
+
+    def __init__(self, path: Path, names: list[str], xi: np.ndarray, resume_t: float | None):
+        self.path, self.names = path, names
+        if resume_t is None or not path.exists():
+            with h5py.File(path, "w") as fh:
+                fh.attrs["species"] = names
+                st = fh.create_group("spacetime")
+                st.create_dataset("xi", data=xi)
+                st.create_dataset("t", shape=(0,), maxshape=(None,), dtype="f8")
+                st.create_dataset("h", shape=(0,), maxshape=(None,), dtype="f8")
+                for n in names:
+                    st.create_dataset(f"f_{n}", shape=(0, xi.size), maxshape=(None, xi.size),
+                                      dtype="f8", chunks=(64, xi.size))
+                fh.create_group("raw")
+                fh.create_group("avg")
+        else:
+            with h5py.File(path, "a") as fh:
+                st = fh["spacetime"]
+                keep = int(np.count_nonzero(st["t"][:] <= resume_t + 1e-9))
+                for ds in st.values():
+                    if ds.name.endswith("/xi"):
+                        continue
+                    ds.resize(keep, axis=0)
+                for grp in ("raw", "avg"):
+                    for k in list(fh[grp].keys()):
+                        if fh[grp][k].attrs["t"] > resume_t + 1e-9:
+                            del fh[grp][k]
+
+    def append_spacetime(self, t: float, h: float, f: np.ndarray) -> None:
+        """Append f (N, n_y) at time t."""
+        with h5py.File(self.path, "a") as fh:
+            st = fh["spacetime"]
+            n = st["t"].shape[0]
+            for ds in ("t", "h"):
+                st[ds].resize(n + 1, axis=0)
+            st["t"][n], st["h"][n] = t, h
+            for i, name in enumerate(self.names):
+                ds = st[f"f_{name}"]
+                ds.resize(n + 1, axis=0)
+                ds[n] = f[i]
+
+    def write_profile(self, kind: str, t: float, data: dict[str, np.ndarray], n_avg: int = 1):
+        """Write one profile set under /raw or /avg."""
+        with h5py.File(self.path, "a") as fh:
+            grp = fh[kind]
+            key = f"{len(grp):03d}"
+            g = grp.create_group(key)
+            g.attrs["t"] = t
+            g.attrs["snapshots"] = n_avg
+            for n, v in data.items():
+                g.create_dataset(n, data=v)
+
+
+def read_profiles(path: str | Path, kind: str = "raw") -> list[tuple[float, dict]]:
+    """[(t, {field: array})] from profiles.h5, sorted by t."""
+    out = []
+    with h5py.File(path, "r") as fh:
+        for g in fh[kind].values():
+            out.append((float(g.attrs["t"]), {k: g[k][:] for k in g}))
+    return sorted(out, key=lambda p: p[0])

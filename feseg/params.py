@@ -1,0 +1,341 @@
+"""Configuration: defaults (the paper's values), TOML loading, ``--set`` overrides, validation.
+
+Every key except ``mixture.names``, ``mixture.density_ratios`` and ``mixture.composition`` has a
+default, so a five-line config runs. Invalid input raises :class:`ConfigError`, which names the
+key and the allowed range; the CLI prints it without a traceback.
+
+Units: lengths in particle diameters d, times in sqrt(d/g), velocities in sqrt(g d), stresses
+in m_L g / d^2 (m_L the mass of the lightest particle).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class ConfigError(ValueError):
+    """Invalid user input; ``key`` is the dotted config key at fault."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(f"{key}: {message}")
+        self.key = key
+
+
+REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
+
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "chute": {"theta_deg": 25.0, "h_min": 24.0},
+    "mixture": {
+        "initial": "mixed",
+        "interface_width": 0.5,
+        "initial_velocity": "rest",
+    },
+    "segregation": {"c": 3.0, "b": 0.041, "pressure_floor": 0.5},
+    "rheology": {
+        "mu_s": math.tan(math.radians(20.16)),
+        "mu_m": math.tan(math.radians(37.65)),
+        "I0": 0.434,
+        "phi_max": 0.59,
+        "beta": 0.16,
+        "anisotropy": "variable",
+        "a_constant": 0.35 / 3.0,
+        "shear_rate_eps": 1.0e-4,
+        "pressure_min": 1.0e-3,
+    },
+    "numerics": {
+        "cells": 100,
+        "degree": 2,
+        "t_end": 6000.0,
+        "integrator": "bdf2",
+        "adaptive": True,
+        "dt": 0.05,
+        "dt_min": 1.0e-6,
+        "dt_max": 200.0,
+        "v_rtol": 1.0e-3,
+        "f_atol": 1.0e-3,
+        "bounds_tolerance": 1.0e-3,
+        "max_rejections": 12,
+        "layer_height": "dilatant",
+        "surface_grading": 0.0,
+        "snes_atol": 1.0e-10,
+        "snes_rtol": 1.0e-9,
+        "snes_max_it": 25,
+    },
+    "output": {
+        "every": 10.0,
+        "profile_times": [50.0, 100.0, 500.0, 1000.0, 3000.0, 6000.0],
+        "profile_average": True,
+        "xdmf_every": 100.0,
+        "checkpoint_every": 500.0,
+        "progress_every_s": 2.0,
+    },
+}
+
+_CHOICES = {
+    "mixture.initial_velocity": ("rest", "bagnold"),
+    "rheology.anisotropy": ("variable", "constant", "off"),
+    "numerics.integrator": ("bdf1", "bdf2"),
+    "numerics.layer_height": ("dilatant", "fixed"),
+}
+INITIAL_KINDS = ("mixed", "heavy-near-base", "light-near-base")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated configuration: ``sections[section][key]`` plus typed helpers."""
+
+    sections: dict[str, dict[str, Any]]
+
+    def __getitem__(self, dotted: str) -> Any:
+        sec, key = dotted.split(".", 1)
+        return self.sections[sec][key]
+
+    @property
+    def n_species(self) -> int:
+        """Number of species N."""
+        return len(self.sections["mixture"]["names"])
+
+    @property
+    def names(self) -> list[str]:
+        """Species names, in config order."""
+        return list(self.sections["mixture"]["names"])
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Particle masses m_i = rho_i / rho_lightest (same size, so mass ratio = density ratio)."""
+        r = np.asarray(self.sections["mixture"]["density_ratios"], dtype=float)
+        return r / r.min()
+
+    @property
+    def theta(self) -> float:
+        """Inclination in radians."""
+        return math.radians(self.sections["chute"]["theta_deg"])
+
+    def to_toml(self, extra_header: str = "") -> str:
+        """Serialise the resolved configuration as TOML."""
+        lines = [extra_header] if extra_header else []
+        for sec, vals in self.sections.items():
+            lines.append(f"[{sec}]")
+            for k, v in vals.items():
+                lines.append(f"{k} = {_toml_value(v)}")
+            lines.append("")
+        return "\n".join(lines)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``section.key=value`` (value in TOML syntax, bare words taken as strings)."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise ConfigError(text, "override must look like section.key=value")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def load_config(
+    source: str | Path | dict | None = None, overrides: list[str] | dict | None = None
+) -> Config:
+    """Read a TOML file (or a dict), merge the defaults, apply overrides, validate."""
+    if source is None:
+        raw: dict = {}
+    elif isinstance(source, dict):
+        raw = copy.deepcopy(source)
+    else:
+        path = Path(source)
+        try:
+            raw = tomllib.loads(path.read_text())
+        except FileNotFoundError as e:
+            raise ConfigError("config", f"file not found: {path}") from e
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError("config", f"{path} is not valid TOML: {e}") from e
+    items = overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
+    for key, value in items:
+        sec, _, k = key.partition(".")
+        raw.setdefault(sec, {})[k] = value
+    return validate(raw)
+
+
+def validate(raw: dict) -> Config:
+    """Merge ``raw`` over :data:`DEFAULTS` and check every key; raise :class:`ConfigError`."""
+    merged: dict[str, dict[str, Any]] = copy.deepcopy(DEFAULTS)
+    for sec, vals in raw.items():
+        if sec not in merged:
+            raise ConfigError(sec, f"unknown section; allowed: {', '.join(merged)}")
+        if not isinstance(vals, dict):
+            raise ConfigError(sec, "must be a table of keys")
+        for k, v in vals.items():
+            if k not in merged[sec] and f"{sec}.{k}" not in REQUIRED:
+                allowed = sorted(set(merged[sec]) | {r.split(".")[1] for r in REQUIRED
+                                                    if r.startswith(sec + ".")})
+                raise ConfigError(f"{sec}.{k}", f"unknown key; allowed: {', '.join(allowed)}")
+            merged[sec][k] = v
+    for key in REQUIRED:
+        sec, k = key.split(".")
+        if k not in merged[sec]:
+            raise ConfigError(key, "is required")
+
+    def num(key: str, lo: float | None = None, hi: float | None = None, *, open_lo=False,
+            integer=False) -> None:
+        sec, k = key.split(".")
+        v = merged[sec][k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(key, f"must be a number (got {v!r})")
+        if integer and int(v) != v:
+            raise ConfigError(key, f"must be an integer (got {v!r})")
+        if not math.isfinite(v):
+            raise ConfigError(key, f"must be finite (got {v!r})")
+        rng = f"{'(' if open_lo else '['}{lo}, {hi if hi is not None else 'inf'}]"
+        if lo is not None and (v < lo or (open_lo and v == lo)):
+            raise ConfigError(key, f"must lie in {rng} (got {v!r})")
+        if hi is not None and v > hi:
+            raise ConfigError(key, f"must lie in {rng} (got {v!r})")
+        merged[sec][k] = int(v) if integer else float(v)
+
+    def choice(key: str) -> None:
+        sec, k = key.split(".")
+        if merged[sec][k] not in _CHOICES[key]:
+            raise ConfigError(key, f"must be one of {', '.join(_CHOICES[key])} "
+                                   f"(got {merged[sec][k]!r})")
+
+    mix = merged["mixture"]
+    names = mix["names"]
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ConfigError("mixture.names", "must be a non-empty list of strings")
+    if len(set(names)) != len(names) or not all(n.isidentifier() for n in names):
+        raise ConfigError("mixture.names", "names must be unique identifiers (letters, digits, _)")
+    n = len(names)
+    for key in ("density_ratios", "composition"):
+        v = mix[key]
+        if not isinstance(v, list) or len(v) != n or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+        ):
+            raise ConfigError(f"mixture.{key}", f"must be a list of {n} numbers, one per name")
+        mix[key] = [float(x) for x in v]
+    if any(r <= 0 for r in mix["density_ratios"]):
+        raise ConfigError("mixture.density_ratios", "must all be > 0 (allowed range (0, inf))")
+    comp = mix["composition"]
+    if any(x < 0 or x > 1 for x in comp):
+        raise ConfigError("mixture.composition", f"each value must lie in [0, 1] (got {comp})")
+    if abs(sum(comp) - 1.0) > 1e-6:
+        raise ConfigError("mixture.composition", f"must sum to 1 (got {sum(comp):.8g})")
+    init = mix["initial"]
+    if not isinstance(init, str):
+        raise ConfigError("mixture.initial", "must be a string")
+    if init not in INITIAL_KINDS:
+        p = Path(init)
+        if not p.is_file():
+            raise ConfigError(
+                "mixture.initial",
+                f"must be one of {', '.join(INITIAL_KINDS)} or a readable CSV file "
+                f"(y,f_1..f_N); {init!r} is neither",
+            )
+    num("mixture.interface_width", 0.0)
+    choice("mixture.initial_velocity")
+
+    num("chute.theta_deg", 0.0, 90.0, open_lo=True)
+    num("chute.h_min", 0.0, open_lo=True)
+    num("segregation.c", 0.0, open_lo=True)
+    num("segregation.b", 0.0)
+    num("segregation.pressure_floor", 0.0, 10.0)
+    rh = merged["rheology"]
+    num("rheology.mu_s", 0.0, open_lo=True)
+    num("rheology.mu_m", 0.0, open_lo=True)
+    if rh["mu_m"] <= rh["mu_s"]:
+        raise ConfigError("rheology.mu_m", f"must exceed rheology.mu_s = {rh['mu_s']:.4g}")
+    num("rheology.I0", 0.0, open_lo=True)
+    num("rheology.phi_max", 0.0, 1.0, open_lo=True)
+    num("rheology.beta", 0.0)
+    choice("rheology.anisotropy")
+    num("rheology.a_constant", 0.0, 1.0)
+    num("rheology.shear_rate_eps", 0.0, 1.0, open_lo=True)
+    num("rheology.pressure_min", 0.0, 1.0, open_lo=True)
+
+    nu = merged["numerics"]
+    num("numerics.cells", 2, 10**7, integer=True)
+    num("numerics.degree", 1, 3, integer=True)
+    num("numerics.t_end", 0.0, open_lo=True)
+    choice("numerics.integrator")
+    if not isinstance(nu["adaptive"], bool):
+        raise ConfigError("numerics.adaptive", "must be true or false")
+    num("numerics.dt", 0.0, open_lo=True)
+    num("numerics.dt_min", 0.0, open_lo=True)
+    num("numerics.dt_max", 0.0, open_lo=True)
+    num("numerics.v_rtol", 0.0, 1.0, open_lo=True)
+    num("numerics.f_atol", 0.0, 1.0, open_lo=True)
+    num("numerics.bounds_tolerance", 0.0, 0.5)
+    num("numerics.max_rejections", 1, 1000, integer=True)
+    choice("numerics.layer_height")
+    num("numerics.surface_grading", 0.0, 0.9)
+    num("numerics.snes_atol", 0.0)
+    num("numerics.snes_rtol", 0.0, 1.0)
+    num("numerics.snes_max_it", 1, 1000, integer=True)
+
+    out = merged["output"]
+    num("output.every", 0.0, open_lo=True)
+    num("output.xdmf_every", 0.0, open_lo=True)
+    num("output.checkpoint_every", 0.0, open_lo=True)
+    num("output.progress_every_s", 0.0)
+    if not isinstance(out["profile_average"], bool):
+        raise ConfigError("output.profile_average", "must be true or false")
+    pt = out["profile_times"]
+    if not isinstance(pt, list) or not all(isinstance(x, (int, float)) for x in pt):
+        raise ConfigError("output.profile_times", "must be a list of times")
+    if any(x < 0 for x in pt):
+        raise ConfigError("output.profile_times", "times must be >= 0")
+    out["profile_times"] = sorted(float(x) for x in pt)
+
+    cfg = Config(merged)
+    _check_steady_flow_exists(cfg)
+    return cfg
+
+
+def _check_steady_flow_exists(cfg: Config) -> None:
+    """Require mu_s < tan(theta)/(1 - a tan(theta)) < mu_m for some admissible a.
+
+    A steady uniform flow needs mu(I) = tan(theta) / (1 - a(I) tan(theta)) to have a root; for
+    the variable a(I) the left end is checked at I = 0 and the right end at I -> infinity of mu
+    (where mu -> mu_m), which is what the bisection in :func:`feseg.rheology.steady_inertial_number`
+    needs.
+    """
+    rh = cfg.sections["rheology"]
+    t = math.tan(cfg.theta)
+    kind = rh["anisotropy"]
+    a0 = {"variable": 0.35 / 3.0, "constant": rh["a_constant"], "off": 0.0}[kind]
+    if 1.0 - a0 * t <= 0:
+        raise ConfigError("chute.theta_deg", "1 - a tan(theta) must be positive")
+    ratio = t / (1.0 - a0 * t)
+    if not rh["mu_s"] < ratio < rh["mu_m"]:
+        lo = math.degrees(math.atan(_theta_for(rh["mu_s"], a0)))
+        hi = math.degrees(math.atan(_theta_for(rh["mu_m"], a0)))
+        raise ConfigError(
+            "chute.theta_deg",
+            f"no steady flow: tan(theta)/(1 - a tan(theta)) = {ratio:.4f} must lie between "
+            f"mu_s = {rh['mu_s']:.4f} and mu_m = {rh['mu_m']:.4f}, i.e. theta in "
+            f"({lo:.2f}, {hi:.2f}) deg (got {cfg['chute.theta_deg']})",
+        )
+
+
+def _theta_for(mu: float, a: float) -> float:
+    """tan(theta) solving tan/(1 - a tan) = mu."""
+    return mu / (1.0 + a * mu)
