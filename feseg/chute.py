@@ -103,6 +103,7 @@ class ChuteModel:
         self.w_nm1 = fem.Function(self.W)  # u_{n-1}
         self.w_tmp = fem.Function(self.W)  # interpolated states for output
         # BDF weights: du/dt = a0 u + a1 u_n + a2 u_{n-1}
+        self.one = fem.Constant(self.msh, PETSc.ScalarType(1.0))  # f of a single species
         self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
 
         # index maps of the sub-fields into the local (owned + ghost) array
@@ -111,6 +112,7 @@ class ChuteModel:
         self.idx_sigma = self.W.sub(self.W.num_sub_spaces - 1).collapse()[1]
         self.theta = cfg.theta
         self.tan = math.tan(self.theta)
+        self.pressure_floor = segregation_pressure_floor(cfg)
 
         cl = self.closures(self.w)
         cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
@@ -180,7 +182,7 @@ class ChuteModel:
             fu = [parts[1][i] for i in range(self.N - 1)]
             f = [*fu, 1.0 - sum(fu)]
         else:
-            f = [1.0 + 0.0 * sigma]
+            f = [self.one]
         if light:
             return Closures(u, f, *([None] * 13))
         L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
@@ -196,7 +198,7 @@ class ChuteModel:
         phi = rheology.packing_fraction(I, rh["phi_max"], rh["beta"])
         a = rheology.anisotropy(I, rh["anisotropy"], rh["a_constant"])
         tau = 2.0 * mu * P_eff / gdot * D
-        inv_eta = segregation.inverse_viscosity(gdot, mu, P_eff, sg["pressure_floor"])
+        inv_eta = segregation.inverse_viscosity(gdot, mu, P_eff, self.pressure_floor)
         normal_up = ufl.as_vector([1.0])
         Dif = segregation.diffusivity(gdot, sg["b"])
         fluxes = []
@@ -238,7 +240,7 @@ class ChuteModel:
         for name, fi in zip(self.cfg.names, cl.f, strict=True):
             fields[f"f_{name}"] = fi
         self.out_funcs = {n: fem.Function(self.V1, name=n) for n in fields}
-        self._exprs = {n: fem.Expression(e, pts) for n, e in fields.items()}
+        self._exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, e in fields.items()}
         n_owned = self.V1.dofmap.index_map.size_local
         xi = self._x_ref_dofs = self.V1.tabulate_dof_coordinates()[:n_owned, 0] / self.h_ref
         all_xi = self.comm.gather(xi, root=0)
@@ -297,6 +299,22 @@ class ChuteModel:
     def velocity_values(self, arr: np.ndarray) -> np.ndarray:
         """Nodal values of v_x."""
         return arr[self.idx_u]
+
+
+def segregation_pressure_floor(cfg: Config) -> float:
+    """P_floor of :func:`feseg.segregation.inverse_viscosity`.
+
+    ``auto``: the weight of the top cell at the densest packing,
+    g cos(theta) phi_max max(rho_i) dy_top, a numerical regularisation that vanishes under
+    refinement (so the discrete steady state converges to the floor-free exact one).
+    """
+    value = cfg["segregation.pressure_floor"]
+    if value != "auto":
+        return float(value)
+    n, g = cfg["numerics.cells"], cfg["numerics.surface_grading"]
+    dy_top = cfg["chute.h_min"] * ((1 - g) / n + g / n**2)
+    rho_max = 6.0 / math.pi * float(max(cfg.masses))
+    return math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho_max * dy_top
 
 
 def _direct_solver() -> str:

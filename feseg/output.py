@@ -3,7 +3,8 @@
 * ``diagnostics.csv``: one row per ``output.every``;
 * ``profiles.h5``: ``/raw/<k>`` and ``/avg/<k>`` groups (attribute ``t``) with datasets y, f_<name>,
   v_x, P, tau, I, phi, rho_mix; ``/spacetime`` with t, h, xi and f_<name> (n_t, n_y) appended at
-  every diagnostics row;
+  every diagnostics row (in batches of 64 rows and at every checkpoint, so a killed run loses
+  at most the rows since the last checkpoint, which ``--resume`` recomputes);
 * ``fields.xdmf`` (+ .h5): the time series for ParaView (written by all ranks);
 * ``checkpoint.h5``: the solver state (see :mod:`feseg.run`).
 """
@@ -89,30 +90,50 @@ class ProfileStore:
                     for k in list(fh[grp].keys()):
                         if fh[grp][k].attrs["t"] > resume_t + 1e-9:
                             del fh[grp][k]
+        # kept open for speed; flushed after every write so a killed run loses nothing
+        self._fh = h5py.File(path, "a")
+        self._buf: list = []
+        self.batch = 64
+
+    def close(self) -> None:
+        """Flush and close the file."""
+        self.flush()
+        self._fh.close()
 
     def append_spacetime(self, t: float, h: float, f: np.ndarray) -> None:
-        """Append f (N, n_y) at time t."""
-        with h5py.File(self.path, "a") as fh:
-            st = fh["spacetime"]
-            n = st["t"].shape[0]
-            for ds in ("t", "h"):
-                st[ds].resize(n + 1, axis=0)
-            st["t"][n], st["h"][n] = t, h
-            for i, name in enumerate(self.names):
-                ds = st[f"f_{name}"]
-                ds.resize(n + 1, axis=0)
-                ds[n] = f[i]
+        """Queue f (N, n_y) at time t; rows reach the file in batches (see :meth:`flush`)."""
+        self._buf.append((t, h, f))
+        if len(self._buf) >= self.batch:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the queued space-time rows and flush the file."""
+        if not self._buf:
+            return
+        st = self._fh["spacetime"]
+        n, k = st["t"].shape[0], len(self._buf)
+        for ds in ("t", "h"):
+            st[ds].resize(n + k, axis=0)
+        st["t"][n:] = [b[0] for b in self._buf]
+        st["h"][n:] = [b[1] for b in self._buf]
+        for i, name in enumerate(self.names):
+            ds = st[f"f_{name}"]
+            ds.resize(n + k, axis=0)
+            ds[n:] = np.array([b[2][i] for b in self._buf])
+        self._buf.clear()
+        self._fh.flush()
 
     def write_profile(self, kind: str, t: float, data: dict[str, np.ndarray], n_avg: int = 1):
         """Write one profile set under /raw or /avg."""
-        with h5py.File(self.path, "a") as fh:
-            grp = fh[kind]
-            key = f"{len(grp):03d}"
-            g = grp.create_group(key)
-            g.attrs["t"] = t
-            g.attrs["snapshots"] = n_avg
-            for n, v in data.items():
-                g.create_dataset(n, data=v)
+        fh = self._fh
+        grp = fh[kind]
+        key = f"{len(grp):03d}"
+        g = grp.create_group(key)
+        g.attrs["t"] = t
+        g.attrs["snapshots"] = n_avg
+        for n, v in data.items():
+            g.create_dataset(n, data=v)
+        fh.flush()
 
 
 def read_profiles(path: str | Path, kind: str = "raw") -> list[tuple[float, dict]]:

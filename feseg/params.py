@@ -37,7 +37,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "interface_width": 0.5,
         "initial_velocity": "rest",
     },
-    "segregation": {"c": 3.0, "b": 0.041, "pressure_floor": 0.5},
+    "segregation": {"c": 3.0, "b": 0.041, "pressure_floor": "auto"},
     "rheology": {
         "mu_s": math.tan(math.radians(20.16)),
         "mu_m": math.tan(math.radians(37.65)),
@@ -46,7 +46,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "beta": 0.16,
         "anisotropy": "variable",
         "a_constant": 0.35 / 3.0,
-        "shear_rate_eps": 1.0e-4,
+        "shear_rate_eps": 1.0e-5,
         "pressure_min": 1.0e-3,
     },
     "numerics": {
@@ -257,7 +257,8 @@ def validate(raw: dict) -> Config:
     num("chute.h_min", 0.0, open_lo=True)
     num("segregation.c", 0.0, open_lo=True)
     num("segregation.b", 0.0)
-    num("segregation.pressure_floor", 0.0, 10.0)
+    if merged["segregation"]["pressure_floor"] != "auto":
+        num("segregation.pressure_floor", 0.0, 10.0)
     rh = merged["rheology"]
     num("rheology.mu_s", 0.0, open_lo=True)
     num("rheology.mu_m", 0.0, open_lo=True)

@@ -111,11 +111,14 @@ def set_initial_state(model: ChuteModel, cfg: Config) -> float:
     return h
 
 
-def _density_inversion(y: np.ndarray, f: np.ndarray, masses: np.ndarray) -> tuple[float, float]:
-    """Largest rise of rho_mix with height (relative to the species density contrast)."""
+def _density_inversion(y: np.ndarray, f: np.ndarray, masses: np.ndarray,
+                       rise: float = 2.0) -> tuple[float, float]:
+    """Largest increase of rho_mix over a height of at least ``rise`` d, relative to the
+    species density contrast; and where it ends."""
     m = masses @ f
     run_min = np.minimum.accumulate(m)
-    excess = m - run_min
+    below = np.searchsorted(y, y - rise, side="right") - 1
+    excess = np.where(below >= 0, m - run_min[np.clip(below, 0, None)], 0.0)
     k = int(np.argmax(excess))
     contrast = masses.max() - masses.min()
     return (float(excess[k] / contrast) if contrast > 0 else 0.0), float(y[k])
@@ -184,7 +187,7 @@ def simulate(
     if resume:
         if ck_path is None or not ck_path.exists():
             raise SimulationError(f"--resume: no checkpoint found in {outdir}")
-        t, dt, hist, counters = _read_checkpoint(ck_path, model, comm)
+        t, dt, hist, counters, ctrl = _read_checkpoint(ck_path, model, comm)
         for k, v in counters.items():
             setattr(stats, k, v)
         resume_t = t
@@ -241,7 +244,7 @@ def simulate(
         if warned[0] or N < 2:
             return
         inv, ywhere = _density_inversion(prof_y, f, masses)
-        if inv > 0.05:
+        if inv > 0.1:
             warned[0] = True
             msg = (f"unstable stratification at t = {when:g}: the mixture density rises by "
                    f"{100 * inv:.0f}% of the species contrast with height (near y = {ywhere:.1f}). "
@@ -310,6 +313,8 @@ def simulate(
     next_ck = (math.floor(t / out["checkpoint_every"] + 1e-9) + 1) * out["checkpoint_every"]
     consecutive = 0
     err_prev = 1.0
+    if resume:
+        err_prev, last["dt"] = ctrl["err_prev"], ctrl["last_dt"]
     if not resume:
         emit_until(0.0)
     tic = time.perf_counter()
@@ -389,7 +394,10 @@ def simulate(
                 err_prev = err
             prog(t, dt, its, stats)
             if outdir is not None and t >= next_ck - 1e-9 and t < t_end - 1e-9:
-                _write_checkpoint(ck_path, model, comm, t, dt, hist, stats, avg_acc)
+                if store is not None:
+                    store.flush()
+                _write_checkpoint(ck_path, model, comm, t, dt, hist, stats, avg_acc,
+                                  {"err_prev": err_prev, "last_dt": last["dt"]})
                 next_ck += out["checkpoint_every"]
             if stop_after_steps is not None and stats.steps >= stop_after_steps:
                 break
@@ -398,6 +406,8 @@ def simulate(
         prog(t, dt, 0, stats, force=True)
         if csvw is not None:
             csvw.close()
+        if store is not None:
+            store.close()
         if xdmf is not None:
             xdmf.close()
         if outdir is not None and rank0:
@@ -431,7 +441,7 @@ def _owned(model: ChuteModel) -> int:
 
 
 def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, dt: float,
-                      hist: list, stats: RunStats, avg_acc: dict) -> None:
+                      hist: list, stats: RunStats, avg_acc: dict, ctrl: dict) -> None:
     """State history (gathered in rank order), controller and counters; atomic replace."""
     n = _owned(model)
     gathered = [comm.gather(s[1][:n].copy(), root=0) for s in hist]
@@ -440,7 +450,7 @@ def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, d
         with h5py.File(tmp, "w") as fh:
             fh.attrs.update(t=t, dt=dt, ranks=comm.size, steps=stats.steps,
                             newton_its=stats.newton_its, linear_its=stats.linear_its,
-                            rejected=stats.rejected)
+                            rejected=stats.rejected, **{f"ctrl_{k}": v for k, v in ctrl.items()})
             fh.create_dataset("hist_t", data=[s[0] for s in hist])
             fh.create_dataset("hist_h", data=[s[2] for s in hist])
             for j, g in enumerate(gathered):
@@ -466,13 +476,14 @@ def _read_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm):
         t, dt = float(fh.attrs["t"]), float(fh.attrs["dt"])
         counters = {k: int(fh.attrs[k]) for k in ("steps", "newton_its", "linear_its",
                                                    "rejected")}
+        ctrl = {k[5:]: float(v) for k, v in fh.attrs.items() if k.startswith("ctrl_")}
         hist = []
         for j, (tj, hj) in enumerate(zip(fh["hist_t"][:], fh["hist_h"][:], strict=True)):
             f = fem.Function(model.W)
             f.x.array[:n] = fh[f"state_{j}"][offset: offset + n]
             f.x.scatter_forward()
             hist.append((float(tj), f.x.array.copy(), float(hj)))
-    return t, dt, hist, counters
+    return t, dt, hist, counters, ctrl
 
 
 def _read_avg_acc(path: Path) -> dict:

@@ -77,10 +77,10 @@ def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: float = 0.
 
     At the free surface P -> 0 and the intruder model behind v_i (a grain dragged through a
     viscous continuum) no longer applies: within about one grain layer of the surface, 1/eta
-    grows like (h - y)^(-1/2). The floor (``segregation.pressure_floor``, default 0.5, the
-    weight of about half a grain layer) bounds it there and changes P_s by < 1.5 % where
-    P > 2 P_floor. Without it the Galerkin solution puts the top node below f = 0 (see
-    docs and tests).
+    grows like (h - y)^(-1/2), and in the unresolved top cell the Galerkin solution drives the
+    top node below f = 0. The floor (``segregation.pressure_floor``; default ``auto``, the
+    weight of the top cell, see :func:`feseg.chute.segregation_pressure_floor`) bounds 1/eta
+    there and changes P_s by < 1.5 % where P > 2 P_floor.
     """
     if floor > 0:
         pressure = (pressure**4 + floor**4) ** 0.25

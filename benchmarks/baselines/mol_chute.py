@@ -95,6 +95,7 @@ main package (written by the lead), not here.
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -116,8 +117,24 @@ RHO_L: float = 6.0 / np.pi
 G: float = 1.0
 D_P: float = 1.0
 
-_NEWTON_STEPS = 4  # from the upper bound: error ~ (0.04 I)^(2^(k+1)), round-off for I < 5
+_NEWTON_STEPS = 3  # from an upper bound: relative residual < 1e-13 for I < 5
 _DIAG_SWEEPS = 10  # converged phi-M column sweeps for h updates and diagnostics
+
+
+@dataclass(frozen=True)
+class LaggedMass:
+    """Cell masses phi rho_mix dy used for M within one h-interval (``pressure="lagged"``).
+
+    ``m(t) = m0 + (t - t0) rate``: frozen (rate = 0) or linearly extrapolated from the
+    change over the previous interval, which makes the lag error second order.
+    """
+
+    m0: FloatArray
+    rate: FloatArray
+    t0: float
+
+    def at(self, t: float) -> FloatArray:
+        return self.m0 + (t - self.t0) * self.rate
 
 
 @dataclass(frozen=True)
@@ -261,10 +278,13 @@ class ChuteModel:
         t: float,
         u: FloatArray,
         h: float,
-        cell_mass: FloatArray | None,
+        lag: LaggedMass | None,
         phi_guess: FloatArray | None,
     ) -> FloatArray:
-        """Semi-discrete right-hand side d(state)/dt on a grid of height h (autonomous in t).
+        """Semi-discrete right-hand side d(state)/dt on a grid of height h.
+
+        ``lag`` gives the column cell masses (lagged pressure); with None they are built
+        from the state, starting the column sweeps from ``phi_guess``.
 
         Momentum (cell k, faces k and k+1, tau_n = 0)::
 
@@ -283,6 +303,7 @@ class ChuteModel:
         n = self.n
         dy = h / n
         f, v = self.split(u)
+        cell_mass = None if lag is None else lag.at(t)
         col = self.column(f, v, h, cell_mass=cell_mass, phi_guess=phi_guess)
 
         tau = np.zeros(n + 1)
@@ -306,7 +327,9 @@ class ChuteModel:
             / (self.c * np.pi * mu_i * p_i * self.b * D_P**3)
         )
         flux = np.zeros((self.nspec - 1, n + 1))
-        flux[:, 1:n] = (diff_face / dy) * (_bernoulli(-pe) * fs[:, 1:] - _bernoulli(pe) * fs[:, :-1])
+        flux[:, 1:n] = (diff_face / dy) * (
+            _bernoulli(-pe) * fs[:, 1:] - _bernoulli(pe) * fs[:, :-1]
+        )
         dfdt = np.diff(flux, axis=1) / dy
         return np.concatenate([dfdt.ravel(), dvdt])
 
@@ -320,6 +343,46 @@ class ChuteModel:
         return sp.csr_matrix(sp.kron(np.ones((nv, nv)), block))
 
 
+class ColouredJacobian:
+    """Forward-difference Jacobian of the lagged-pressure RHS by a 3-colouring of cells.
+
+    The RHS row of cell k depends only on cells k-1, k, k+1, so perturbing one variable in
+    all cells k = c (mod 3) at once gives 3 N RHS evaluations per Jacobian and each
+    difference quotient belongs to exactly one column of the pattern.  This is what
+    ``jac_sparsity`` does inside solve_ivp, without re-colouring the pattern at every
+    solve_ivp call and without the step-size bookkeeping of scipy's ``num_jac``.
+    """
+
+    def __init__(self, model: ChuteModel) -> None:
+        self.model = model
+        pattern = model.sparsity("lagged").tocoo()
+        n = model.n
+        self.rows, self.cols = pattern.row, pattern.col
+        variable, cell = np.divmod(np.arange(model.nspec * n), n)
+        self.colour = 3 * variable + cell % 3
+        self.shape = pattern.shape
+        self.nfev = 0  # RHS evaluations spent here (solve_ivp does not see them)
+
+    def __call__(
+        self,
+        t: float,
+        u: FloatArray,
+        h: float,
+        lag: LaggedMass | None,
+        phi_guess: FloatArray | None,
+    ) -> sp.csc_matrix:
+        """J = dF/du at (t, u) as a sparse matrix."""
+        f0 = self.model.rhs(t, u, h, lag, phi_guess)
+        delta = np.sqrt(np.finfo(float).eps) * np.maximum(np.abs(u), 1.0)
+        diffs = np.empty((self.colour.max() + 1, u.size))
+        for group in range(diffs.shape[0]):  # 3 N evaluations, not a loop over cells
+            step = np.where(self.colour == group, delta, 0.0)
+            diffs[group] = self.model.rhs(t, u + step, h, lag, phi_guess) - f0
+        self.nfev += 1 + diffs.shape[0]
+        vals = diffs[self.colour[self.cols], self.rows] / delta[self.cols]
+        return sp.csc_matrix((vals, (self.rows, self.cols)), shape=self.shape)
+
+
 def _bernoulli(x: FloatArray) -> FloatArray:
     """B(x) = x / (e^x - 1), with B(0) = 1, evaluated stably."""
     x = np.clip(x, -700.0, 700.0)
@@ -329,7 +392,11 @@ def _bernoulli(x: FloatArray) -> FloatArray:
 
 
 def initial_profiles(
-    ratios: FloatArray, composition: FloatArray, initial: str | ArrayLike, y: FloatArray, h: float,
+    ratios: FloatArray,
+    composition: FloatArray,
+    initial: str | ArrayLike,
+    y: FloatArray,
+    h: float,
     width: float,
 ) -> FloatArray:
     """Initial concentrations, shape (N, n), in the order of ``ratios``.
@@ -402,6 +469,8 @@ def solve(
     p_floor: float = 1e-10,
     width: float = 0.5,
     n_fixed_point: int = 4,
+    jacobian: Literal["coloured", "sparsity"] = "coloured",
+    extrapolate_mass: bool = True,
 ) -> dict[str, FloatArray]:
     """Integrate the 1D chute model from rest and return histories and final profiles.
 
@@ -424,6 +493,11 @@ def solve(
         p_floor: additive floor on P.
         width: sigmoid width (in d) of layered initial states.
         n_fixed_point: column sweeps of the phi-M relation in ``pressure="coupled"``.
+        jacobian: "coloured" (own 3-colour finite differences, lagged pressure only) or
+            "sparsity" (solve_ivp's ``jac_sparsity``; always used for "coupled").
+        extrapolate_mass: with ``pressure="lagged"``, extrapolate the column cell masses
+            linearly in time over each interval from the previous one (default), instead
+            of freezing them.
 
     Returns:
         dict with "t", "h", "v_avg" (n_t,), "ycom" (n_t, N), "f_hist" (n_t, N, n), the
@@ -439,6 +513,8 @@ def solve(
         raise ValueError("composition must sum to 1")
     if pressure not in ("lagged", "coupled"):
         raise ValueError("pressure must be 'lagged' or 'coupled'")
+    if jacobian not in ("coloured", "sparsity"):
+        raise ValueError("jacobian must be 'coloured' or 'sparsity'")
     # Internal order: heaviest first, lightest last (the implicit species).
     perm = np.argsort(-ratios_in, kind="stable")
     inv = np.argsort(perm)
@@ -465,7 +541,10 @@ def solve(
     t_out = bounds.copy() if output_times is None else np.asarray(output_times, dtype=float)
     t_out = np.unique(t_out[(t_out >= 0.0) & (t_out <= t_end)])
 
-    pattern = model.sparsity(pressure)
+    if jacobian == "coloured" and pressure == "lagged":
+        jac_options: dict[str, object] = {"jac": ColouredJacobian(model)}
+    else:
+        jac_options = {"jac_sparsity": model.sparsity(pressure)}
     stats = {"nfev": 0, "njev": 0, "nlu": 0}
     rec_t: list[float] = []
     rec: list[tuple[float, float, FloatArray, FloatArray]] = []
@@ -477,11 +556,17 @@ def solve(
     if t_out.size and t_out[0] == 0.0:
         record(0.0, u, h)
     first_step: float | None = None
-    for t0, t1 in zip(bounds[:-1], bounds[1:], strict=True):
+    lag: LaggedMass | None = None
+    for t0, t1 in itertools.pairwise(bounds):
         f, v = model.split(u)
         col = model.column(f, v, h, sweeps=_DIAG_SWEEPS)
-        cell_mass = col["phi"] * col["rho_c"] * (h / n) if pressure == "lagged" else None
         phi_guess = col["phi"]
+        if pressure == "lagged":
+            mass = col["phi"] * col["rho_c"] * (h / n)
+            rate = np.zeros(n)
+            if lag is not None and extrapolate_mass:
+                rate = (mass - lag.m0) / (t0 - lag.t0)
+            lag = LaggedMass(m0=mass, rate=rate, t0=float(t0))
         inside = t_out[(t_out > t0) & (t_out <= t1)]
         sol = solve_ivp(
             model.rhs,
@@ -490,8 +575,8 @@ def solve(
             method="BDF",
             rtol=rtol,
             atol=atol,
-            jac_sparsity=pattern,
-            args=(h, cell_mass, phi_guess),
+            **jac_options,
+            args=(h, lag, phi_guess),
             dense_output=inside.size > 0,
             first_step=None if first_step is None else min(first_step, t1 - t0),
         )
@@ -508,6 +593,8 @@ def solve(
         f, v = model.split(u)
         h = h_min * PHI_MAX / model.column(f, v, h, sweeps=_DIAG_SWEEPS)["phi"].mean()
 
+    if "jac" in jac_options:
+        stats["nfev"] += jac_options["jac"].nfev
     f, v = model.split(u)
     return {
         "t": np.asarray(rec_t),

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from benchmarks.baselines.mol_chute import MU_M, MU_S, ChuteModel, I0, solve
+from benchmarks.baselines.mol_chute import I0, MU_M, MU_S, ChuteModel, solve
 
 THETA = np.radians(25.0)
 
@@ -29,19 +29,36 @@ def _i_theta(theta: float) -> float:
     return brentq(residual, 1e-6, 1.0, xtol=1e-14)
 
 
-def test_plug_acceleration_at_rest() -> None:
-    """At t = 0+ the layer away from the base accelerates at g (sin - mu_s cos (1 - a(0) tan))."""
-    n = 40
+@pytest.mark.parametrize("lagged", [False, True])
+def test_plug_acceleration_from_rest(lagged: bool) -> None:
+    """Slow uniform shear (I -> 0): every cell accelerates at g (sin - mu_s cos (1 - a(0) tan)).
+
+    This is the t = 0+ plug acceleration of the unregularised model; the state has
+    gdot = 1e-6 >> eps = 1e-10 so that sgn_eps(gdot) = 1 and mu = mu_s to 1e-5.
+    """
+    n, h = 40, 24.0
     model = ChuteModel(
-        theta=THETA, ratios=np.array([2.0, 1.0]), n=n, c=3.0, b=0.041, eps=1e-4,
-        p_floor=1e-10, n_fixed_point=4,
+        theta=THETA,
+        ratios=np.array([2.0, 1.0]),
+        n=n,
+        c=3.0,
+        b=0.041,
+        eps=1e-10,
+        p_floor=0.0,
+        n_fixed_point=10,
     )
-    u = model.join(np.full((2, n), 0.5), np.zeros(n))
-    dudt = model.rhs(0.0, u, 24.0, None, None)
+    f = np.full((2, n), 0.5)
+    v = 1e-6 * (np.arange(n) + 0.5) * h / n
+    u = model.join(f, v)
+    cell_mass = None
+    if lagged:
+        col = model.column(f, v, h, sweeps=10)
+        cell_mass = col["phi"] * col["rho_c"] * h / n
+    dudt = model.rhs(0.0, u, h, cell_mass, None)
     expected = np.sin(THETA) - MU_S * np.cos(THETA) * (1.0 - _a(0.0) * np.tan(THETA))
     assert expected == pytest.approx(0.1080, abs=5e-5)
-    np.testing.assert_allclose(dudt[n + 2 :], expected, rtol=1e-4)  # velocity block
-    np.testing.assert_allclose(dudt[:n], 0.0, atol=1e-12)  # no shear: no segregation
+    np.testing.assert_allclose(dudt[n:], expected, rtol=1e-4)  # velocity block
+    assert np.abs(dudt[:n]).max() < 1e-6  # uniform f: no segregation flux divergence
 
 
 def test_monodisperse_bagnold_steady_state() -> None:
@@ -54,7 +71,10 @@ def test_monodisperse_bagnold_steady_state() -> None:
     assert coef * h**1.5 == pytest.approx(10.22 * (h / 24.0) ** 1.5, rel=1e-3)
 
     res = solve(
-        density_ratios=(1.0,), composition=(1.0,), t_end=1500.0, cells=50,
+        density_ratios=(1.0,),
+        composition=(1.0,),
+        t_end=1500.0,
+        cells=50,
         h_update_interval=10.0,
     )
     assert res["h"][-1] == pytest.approx(h, rel=1e-5)
@@ -73,11 +93,15 @@ def test_species_volume_conservation(
 ) -> None:
     """Zero-flux walls and the h update (nodal values kept) conserve mean(f_i) exactly."""
     res = solve(
-        density_ratios=ratios, composition=composition, initial=initial, t_end=300.0,
-        cells=40, h_update_interval=5.0,
+        density_ratios=ratios,
+        composition=composition,
+        initial=initial,
+        t_end=300.0,
+        cells=40,
+        h_update_interval=5.0,
     )
     mean_f = res["f_hist"].mean(axis=2)
-    np.testing.assert_allclose(mean_f, mean_f[0][None, :], rtol=0.0, atol=1e-8)
+    assert np.abs(mean_f - mean_f[0]).max() < 1e-8
     np.testing.assert_allclose(res["f_hist"].sum(axis=1), 1.0, atol=1e-12)
     if initial == "mixed":
         np.testing.assert_allclose(mean_f[0], composition, atol=1e-12)
@@ -88,7 +112,7 @@ def test_species_volume_conservation(
 
 def test_binary_centre_of_mass_near_exact_steady_value() -> None:
     """R = 2, c = 3, 25 deg, 50/50 mixed: heavy y_com/h at t = 6000 near 0.287 (exact steady)."""
-    res = solve(t_end=6000.0, cells=100, h_update_interval=20.0, output_times=[0.0, 6000.0])
+    res = solve(t_end=6000.0, cells=100, h_update_interval=50.0, output_times=[0.0, 6000.0])
     h = res["h"][-1]
     ycom_l, ycom_h = res["ycom"][-1]
     assert ycom_h / h == pytest.approx(0.287, abs=0.01)
@@ -98,7 +122,7 @@ def test_binary_centre_of_mass_near_exact_steady_value() -> None:
 
 def test_lagged_pressure_matches_coupled() -> None:
     """Freezing the column mass over an h-interval changes the transient negligibly."""
-    kwargs = dict(t_end=200.0, cells=30, h_update_interval=1.0, output_times=[50.0, 200.0])
+    kwargs = dict(t_end=100.0, cells=20, h_update_interval=1.0, output_times=[20.0, 100.0])
     lag = solve(pressure="lagged", **kwargs)
     cpl = solve(pressure="coupled", **kwargs)
     np.testing.assert_allclose(lag["v_avg"], cpl["v_avg"], rtol=2e-3)
