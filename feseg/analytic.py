@@ -20,13 +20,14 @@ finite-element code is tested against.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import expit, logsumexp
+from scipy.special import expit
 
 __all__ = [
     "RHO_LIGHT",
@@ -48,6 +49,15 @@ RHO_LIGHT = 6.0 / math.pi
 
 _ANISOTROPY_KINDS = ("variable", "constant", "off")
 
+
+def _logsumexp(x: ArrayLike, axis: int | None = None) -> NDArray[np.float64]:
+    """log(sum(exp(x))) along ``axis`` without overflow (lean version of scipy's, no -inf rows)."""
+    x = np.asarray(x, dtype=float)
+    m = np.max(x, axis=axis, keepdims=True)
+    out = np.log(np.sum(np.exp(x - m), axis=axis, keepdims=True)) + m
+    return np.squeeze(out, axis=axis) if axis is not None else out.reshape(())
+
+
 # Gauss-Legendre rule used on every panel of the steady-segregation quadrature.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(20)
 
@@ -57,7 +67,7 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(20)
 # --------------------------------------------------------------------------------------------
 
 
-def jfp_friction(I: ArrayLike, mu_s: float, mu_m: float, I0: float) -> NDArray[np.float64]:
+def jfp_friction(I: ArrayLike, mu_s: float, mu_m: float, I0: float) -> NDArray[np.float64]:  # noqa: E741
     """JFP friction law mu(I) = mu_s + (mu_m - mu_s) / (1 + I0 / I).
 
     Evaluated as mu_s + (mu_m - mu_s) I / (I + I0), so I = 0 gives mu_s without a division by 0.
@@ -71,12 +81,14 @@ def jfp_friction(I: ArrayLike, mu_s: float, mu_m: float, I0: float) -> NDArray[n
     Returns:
         mu(I), with the shape of ``I``.
     """
-    I = np.asarray(I, dtype=float)
-    return mu_s + (mu_m - mu_s) * I / (I + I0)
+    x = np.asarray(I, dtype=float)
+    return mu_s + (mu_m - mu_s) * x / (x + I0)
 
 
 def anisotropy(
-    I: ArrayLike, kind: str = "variable", a_const: float = 0.35 / 3.0
+    I: ArrayLike,  # noqa: E741
+    kind: str = "variable",
+    a_const: float = 0.35 / 3.0,
 ) -> NDArray[np.float64]:
     """Normal-stress anisotropy a(I), which scales the pressure as P = (1 - a tan(theta)) sigma_yy.
 
@@ -95,13 +107,13 @@ def anisotropy(
     Raises:
         ValueError: for an unknown ``kind``.
     """
-    I = np.asarray(I, dtype=float)
+    x = np.asarray(I, dtype=float)
     if kind == "variable":
-        return (0.35 - 0.27 * I) / 3.0
+        return (0.35 - 0.27 * x) / 3.0
     if kind == "constant":
-        return np.full_like(I, float(a_const))
+        return np.full_like(x, float(a_const))
     if kind == "off":
-        return np.zeros_like(I)
+        return np.zeros_like(x)
     raise ValueError(f"anisotropy kind must be one of {_ANISOTROPY_KINDS}, got {kind!r}")
 
 
@@ -113,7 +125,7 @@ def steady_inertial_number(
     anisotropy_kind: str = "variable",
     a_const: float = 0.35 / 3.0,
 ) -> float:
-    """Uniform inertial number I_theta of steady chute flow: mu(I) = tan(theta)/(1 - a(I) tan(theta)).
+    """Uniform inertial number of steady chute flow: mu(I) = tan(theta) / (1 - a(I) tan(theta)).
 
     In steady uniform flow tau/sigma_yy = tan(theta) at every depth, and P = (1 - a tan) sigma_yy,
     so mu(I) = tau/P = tan(theta)/(1 - a(I) tan(theta)). For constant a (or a = 0) the root is
@@ -138,8 +150,8 @@ def steady_inertial_number(
             f"anisotropy kind must be one of {_ANISOTROPY_KINDS}, got {anisotropy_kind!r}"
         )
 
-    def ratio(I: float) -> float:
-        den = 1.0 - float(anisotropy(I, anisotropy_kind, a_const)) * t
+    def ratio(x: float) -> float:
+        den = 1.0 - float(anisotropy(x, anisotropy_kind, a_const)) * t
         if den <= 0.0:
             raise ValueError(f"1 - a tan(theta) = {den:.4g} <= 0: the pressure is not positive")
         return t / den
@@ -154,8 +166,8 @@ def steady_inertial_number(
             )
         return I0 * (r0 - mu_s) / (mu_m - r0)
 
-    def g(I: float) -> float:
-        return float(jfp_friction(I, mu_s, mu_m, I0)) - ratio(I)
+    def g(x: float) -> float:
+        return float(jfp_friction(x, mu_s, mu_m, I0)) - ratio(x)
 
     if g(0.0) >= 0.0:
         raise ValueError(
@@ -186,8 +198,7 @@ def bagnold_velocity(
     """Steady monodisperse (Bagnold) velocity profile of the seed model, no slip at y = 0.
 
     With P = g cos(theta) (1 - a tan(theta)) phi rho (h - y) and I = gdot d / sqrt(P / rho_I)
-    uniform (= I_theta), gdot = I_theta sqrt(phi (rho/rho_I) g cos(theta) (1 - a tan(theta)) (h - y))
-    and
+    uniform (= I_theta), gdot = I_theta sqrt(phi (rho/rho_I) g cos(theta) (1 - a tan) (h - y)) and
 
         u(y) = (2/3) I_theta sqrt(phi (rho/rho_I) g cos(theta) (1 - a tan(theta)))
                [h^(3/2) - (h - y)^(3/2)].
@@ -250,11 +261,12 @@ def segregation_exponent(R: float, c: float, b: float, phi: float, theta: float)
 
 @dataclass(frozen=True)
 class _Panels:
-    """Composite Gauss-Legendre quadrature of Z(xi)^lam on [xi_min, 0] plus an exact tail."""
+    """Composite Gauss-Legendre quadrature of Z(xi)^lam on [xi_min, 0] plus a closed-form tail."""
 
     edges: NDArray[np.float64]  # panel edges, xi_min = edges[0] < ... < edges[-1] = 0
     cum: NDArray[np.float64]  # F(edges) = int_{-inf}^{edge} Z^lam dxi
-    tail: float  # F(xi_min)
+    rate: float  # below xi_min, F(xi) = cum[0] exp(rate (xi - xi_min))
+    f_min: NDArray[np.float64]  # f_i(xi_min)
     nodes: NDArray[np.float64]  # (P, n) quadrature nodes
     weights: NDArray[np.float64]  # (P, n) quadrature weights
 
@@ -262,8 +274,9 @@ class _Panels:
 class _SteadySegregation:
     """Zero-flux steady state of the N-species density-segregation equation (constant phi).
 
-    The zero-flux condition f_i v_i = D df_i/dy with v_i = -(g cos/(c pi eta d)) sum_j (m_i - m_j) f_j,
-    D = b gdot d^2, eta gdot = tau = g sin(theta) M and m_i - m_j = (pi/6)(rho_i - rho_j) gives
+    The zero-flux condition f_i v_i = D df_i/dy, with D = b gdot d^2,
+    v_i = -(g cos(theta) / (c pi eta d)) sum_j (m_i - m_j) f_j, eta gdot = tau = g sin(theta) M
+    and m_i - m_j = (pi/6)(rho_i - rho_j), gives
 
         df_i/dy = -sum_j (rho_i - rho_j) f_i f_j / (6 c b tan(theta) M),   dM/dy = -phi rho_mix.
 
@@ -278,12 +291,14 @@ class _SteadySegregation:
 
         h - y = (h / I_0) F(xi),   F(xi) = int_{-inf}^{xi} Z^lam dxi',   I_0 = F(0),
 
-    and the species inventories are h I_i / I_0 with I_i = int_{-inf}^0 f_i Z^lam dxi. The N - 1
-    free alpha's are found (Newton-type root finder on ln(I_i/I_0) = ln fbar_i) by quadrature:
-    Z^lam is analytic in a strip of half-width ~ pi/max(rho_i - rho_j), so composite 20-point
-    Gauss-Legendre panels of width 1/max(rho_i - rho_j) are accurate to round-off; below xi_min,
-    where the heavier species' weight is < 1e-17, the lightest species alone gives F in closed
-    form.
+    with I_0 = 1/(lam rho_bar), rho_bar = sum_i rho_i fbar_i. The species inventories are
+    h I_i / I_0 with I_i = int_{-inf}^0 f_i Z^lam dxi, and the N - 1 free alpha's solve
+    ln(I_i / I_0) = ln fbar_i (scipy root finder). The integrals use quadrature: Z^lam is analytic
+    in a strip of half-width ~ pi / max(rho_i - rho_j), so composite 20-point Gauss-Legendre panels
+    of width 1 / (spread of the densities still present) are accurate to round-off. Below xi_min
+    either the heavier species' weight is < 1e-17 (then Z = alpha_L e^(rho_L xi) and the tail is
+    exact) or F < 1e-18 I_0 (a layer thinner than the round-off of y); there
+    F(xi) = F(xi_min) exp(lam rho_mix(xi_min) (xi - xi_min)).
     """
 
     def __init__(
@@ -300,69 +315,80 @@ class _SteadySegregation:
         self.lam = float(lam)
         self.phi = float(phi)
         self.rho_min = float(rho.min())
-        spread = float(rho.max() - self.rho_min)
-        # species within 1e-9 of the lightest density share its closed-form surface tail
+        rho_bar = float(rho @ composition)
+        # species within 1e-9 of the lightest density share its surface tail
         self.light = rho - self.rho_min <= 1e-9 * self.rho_min
-        self.width = min(1.0 / spread if spread > 0 else np.inf, 4.0 / (self.lam * rho.max()))
-        self.mass0 = self.phi * self.h * float(rho @ composition)  # M(0)
+        # F(xi) <= exp(lam rho_min xi)/(lam rho_min) and I_0 = 1/(lam rho_bar): F/I_0 < 1e-18 here
+        self.xi_floor = (math.log(1e-18) - math.log(rho_bar / self.rho_min)) / (
+            self.lam * self.rho_min
+        )
+        self.mass0 = self.phi * self.h * rho_bar  # M(0)
         self.log_alpha = self._solve_alpha()
         self.panels = self._panels(self.log_alpha)
-        self.I0 = float(self.panels.cum[-1])
+        self.F_total = float(self.panels.cum[-1])
 
     # --- quadrature ---------------------------------------------------------------------
 
     def _log_z(self, xi: NDArray[np.float64], log_alpha: NDArray[np.float64]) -> NDArray:
-        return logsumexp(log_alpha + self.rho * xi[..., None], axis=-1)
+        return _logsumexp(log_alpha + self.rho * xi[..., None], axis=-1)
 
     def _panels(self, log_alpha: NDArray[np.float64]) -> _Panels:
-        lam, rmin = self.lam, self.rho_min
-        log_amin = float(logsumexp(log_alpha[self.light]))
+        lam = self.lam
         heavy = ~self.light
         xi_min = 0.0
+        cuts = np.zeros(0)
         if heavy.any():
-            gaps = self.rho[heavy] - rmin
-            cut = math.log(1e-17 / self.rho.size) + log_amin - log_alpha[heavy]
-            xi_min = min(0.0, float(np.min(cut / gaps)))
-        tail = math.exp(lam * (log_amin + rmin * xi_min)) / (lam * rmin)
-        n_panels = max(1, math.ceil(-xi_min / self.width)) if xi_min < 0 else 0
-        if n_panels == 0:
-            edges = np.array([xi_min])
+            # below cut_j the weight of heavy species j relative to the light ones is < 1e-17/N
+            log_amin = float(_logsumexp(log_alpha[self.light]))
+            gaps = self.rho[heavy] - self.rho_min
+            cuts = (math.log(1e-17 / self.rho.size) + log_amin - log_alpha[heavy]) / gaps
+            xi_min = min(0.0, max(float(np.min(cuts)), self.xi_floor))
+        logz0 = float(self._log_z(np.array(xi_min), log_alpha))
+        f_min = np.exp(log_alpha + self.rho * xi_min - logz0)
+        rate = lam * float(self.rho @ f_min)
+        tail = math.exp(lam * logz0) / rate
+        if xi_min >= 0.0:
             empty = np.zeros((0, _GL_X.size))
-            return _Panels(edges, np.array([tail]), tail, empty, empty)
-        edges = np.linspace(xi_min, 0.0, n_panels + 1)
+            return _Panels(np.array([xi_min]), np.array([tail]), rate, f_min, empty, empty)
+        # segments between the cuts; the panel width follows the density spread still present
+        bounds = np.unique(np.concatenate([[xi_min, 0.0], cuts[(cuts > xi_min) & (cuts < 0.0)]]))
+        pieces = []
+        for lo, hi in itertools.pairwise(bounds):
+            active = cuts <= lo
+            gap = float(np.max(gaps[active])) if active.any() else 0.0
+            width = min(1.0 / gap if gap > 0.0 else np.inf, 4.0 / (lam * (self.rho_min + gap)))
+            pieces.append(np.linspace(lo, hi, math.ceil((hi - lo) / width) + 1)[:-1])
+        edges = np.concatenate([*pieces, [0.0]])
         half = 0.5 * np.diff(edges)[:, None]
         nodes = 0.5 * (edges[:-1] + edges[1:])[:, None] + half * _GL_X
         weights = half * _GL_W
         g = np.exp(lam * self._log_z(nodes, log_alpha))
         cum = tail + np.concatenate([[0.0], np.cumsum(np.sum(weights * g, axis=1))])
-        return _Panels(edges, cum, tail, nodes, weights)
+        return _Panels(edges, cum, rate, f_min, nodes, weights)
 
     def _species_integrals(self, log_alpha: NDArray[np.float64]) -> NDArray[np.float64]:
         """I_i = int_{-inf}^0 f_i Z^lam dxi for every species."""
         pan = self._panels(log_alpha)
-        lam, rmin = self.lam, self.rho_min
-        log_amin = float(logsumexp(log_alpha[self.light]))
         out = np.zeros(self.rho.size)
         if pan.nodes.size:
             logz = self._log_z(pan.nodes, log_alpha)
             logf = log_alpha + self.rho * pan.nodes[..., None] - logz[..., None]
-            g = np.exp(lam * logz)
+            g = np.exp(self.lam * logz)
             out += np.einsum("pn,pn,pni->i", pan.weights, g, np.exp(logf))
-        # tail (xi < xi_min): Z = alpha_min exp(rho_min xi) to relative 1e-17
-        xi0 = float(pan.edges[0])
-        expo = lam * rmin + (self.rho - rmin)
-        out += np.exp(log_alpha + (lam - 1.0) * log_amin + expo * xi0) / expo
+        # tail: f_i ~ exp((rho_i - rho_mix) xi) below xi_min (exact when only light species remain)
+        rho_mix0 = pan.rate / self.lam
+        out += pan.f_min * pan.cum[0] * pan.rate / (pan.rate + self.rho - rho_mix0)
         return out
 
     def _solve_alpha(self) -> NDArray[np.float64]:
         n = self.rho.size
         log_fbar = np.log(self.fbar)
         if n == 1 or np.all(self.light):
-            return log_fbar - logsumexp(log_fbar)
+            return log_fbar - _logsumexp(log_fbar)
 
         def unpack(beta: NDArray[np.float64]) -> NDArray[np.float64]:
             la = np.concatenate([[0.0], beta])
-            return la - logsumexp(la)
+            return la - _logsumexp(la)
 
         def residual(beta: NDArray[np.float64]) -> NDArray[np.float64]:
             ints = self._species_integrals(unpack(beta))
@@ -382,13 +408,12 @@ class _SteadySegregation:
 
     def _xi_of_target(self, target: NDArray[np.float64]) -> NDArray[np.float64]:
         """Solve F(xi) = target (0 <= target <= I_0) for xi (vectorised safeguarded Newton)."""
-        pan, lam, rmin = self.panels, self.lam, self.rho_min
+        pan, lam = self.panels, self.lam
         la = self.log_alpha
-        log_amin = float(logsumexp(la[self.light]))
         xi = np.full(target.shape, -np.inf)
-        in_tail = target <= pan.tail
+        in_tail = target <= pan.cum[0]
         pos = in_tail & (target > 0.0)
-        xi[pos] = (np.log(target[pos] * lam * rmin) / lam - log_amin) / rmin
+        xi[pos] = pan.edges[0] + np.log(target[pos] / pan.cum[0]) / pan.rate
         rest = ~in_tail
         if not rest.any():
             return xi
@@ -419,8 +444,8 @@ class _SteadySegregation:
 
     def evaluate(self, y: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
         """f (N, ny) and M (ny) at heights y."""
-        target = np.clip(self.I0 * (self.h - y) / self.h, 0.0, self.I0)
-        target[y <= 0.0] = self.I0
+        target = np.clip(self.F_total * (self.h - y) / self.h, 0.0, self.F_total)
+        target[y <= 0.0] = self.F_total
         xi = self._xi_of_target(target)
         la = self.log_alpha
         f = np.empty((self.rho.size, y.size))
@@ -431,7 +456,7 @@ class _SteadySegregation:
             f[:, fin] = np.exp(la + self.rho * xi[fin, None] - logz[:, None]).T
             mass[fin] = self.mass0 * np.exp(self.lam * logz)
         if (~fin).any():  # free surface: only the lightest species
-            share = np.where(self.light, np.exp(la - logsumexp(la[self.light])), 0.0)
+            share = np.where(self.light, np.exp(la - _logsumexp(la[self.light])), 0.0)
             f[:, ~fin] = share[:, None]
         return f, mass
 
@@ -513,8 +538,8 @@ def steady_segregation_binary(
 ) -> NDArray[np.float64]:
     """Exact zero-flux steady heavy fraction f(y) of a binary mixture (density ratio R).
 
-    f solves df/dy = -Delta_rho f (1 - f) / (6 c b tan(theta) M), dM/dy = -phi (rho_L + Delta_rho f),
-    M(h) = 0, mean f = fbar; equivalently the implicit relation
+    f solves df/dy = -Delta_rho f (1 - f) / (6 c b tan(theta) M) with
+    dM/dy = -phi (rho_L + Delta_rho f), M(h) = 0 and mean f = fbar; equivalently
 
         ln f - R ln(1 - f) = kappa ln M + C0,   kappa = (R - 1) / (6 c b phi tan(theta)),
 
@@ -602,7 +627,8 @@ def gray_chugunov_transient(
         phi = 1/2 - (D/S) Theta_z / Theta.
 
     Here k = Pe/2, q = k (2 phi_init - 1), Theta(z, 0) = e^(-q z),
-    Theta_s = [sinh(k (1 - z)) + e^(-q) sinh(k z)] / sinh(k), and the sine coefficients are exact:
+    Theta_s = [sinh(k (1 - z)) + e^(-q) sinh(k z)] / sinh(k), and the sine coefficients are exact
+    (no quadrature needed):
 
         b_n = 2 n pi (1 - (-1)^n e^(-q)) [1/(q^2 + n^2 pi^2) - 1/(k^2 + n^2 pi^2)].
 
@@ -625,14 +651,20 @@ def gray_chugunov_transient(
     Pe = S / D
     k = 0.5 * Pe
     q = k * (2.0 * phi_init - 1.0)
-    theta1 = math.exp(-q)
+    # Dirichlet data Theta(0) = 1, Theta(1) = e^(-q), both scaled by e^(-max(0, -q)) (phi only
+    # depends on Theta_z / Theta) so that nothing overflows
+    shift = max(0.0, -q)
+    theta0, theta1 = math.exp(-shift), math.exp(-q - shift)
     if n_terms is None:
         n_terms = max(64, math.ceil(math.sqrt(42.0 / (D * math.pi**2 * t))) + 8)
     zf = z.ravel()
     # steady part Theta_s and its derivative, written with bounded sinh/cosh ratios
-    sk = math.sinh(k)
-    theta_s = (np.sinh(k * (1.0 - zf)) + theta1 * np.sinh(k * zf)) / sk
-    dtheta_s = k * (-np.cosh(k * (1.0 - zf)) + theta1 * np.cosh(k * zf)) / sk
+    # sinh(k (1 - z)) / sinh(k) = e^(-k z) (1 - e^(-2k (1 - z))) / (1 - e^(-2k)), etc.
+    den = -math.expm1(-2.0 * k)
+    lo, hi = np.exp(-k * zf) / den, np.exp(-k * (1.0 - zf)) / den
+    e_lo, e_hi = np.exp(-2.0 * k * (1.0 - zf)), np.exp(-2.0 * k * zf)
+    theta_s = theta0 * lo * (1.0 - e_lo) + theta1 * hi * (1.0 - e_hi)
+    dtheta_s = k * (-theta0 * lo * (1.0 + e_lo) + theta1 * hi * (1.0 + e_hi))
     big_theta = theta_s.copy()
     dbig_theta = dtheta_s.copy()
     decay0 = S**2 / (4.0 * D)
@@ -641,7 +673,7 @@ def gray_chugunov_transient(
         n = np.arange(n0, min(n0 + block, n_terms + 1), dtype=float)
         w = n * math.pi
         sign = np.where(n % 2 == 0, 1.0, -1.0)
-        bn = 2.0 * w * (1.0 - sign * theta1) * (1.0 / (q * q + w * w) - 1.0 / (k * k + w * w))
+        bn = 2.0 * w * (theta0 - sign * theta1) * (1.0 / (q * q + w * w) - 1.0 / (k * k + w * w))
         amp = bn * np.exp(-(D * w * w + decay0) * t)
         arg = np.outer(zf, w)
         big_theta += np.sin(arg) @ amp

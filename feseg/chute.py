@@ -259,8 +259,10 @@ class ChuteModel:
         """h, v_avg, v_surface, mean phi and for each species y_com and mean f (from ``w_tmp``)."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        vals = np.array([fem.assemble_scalar(F) for F in self._scalar_forms])
-        vals = self.comm.allreduce(vals, op=MPI.SUM)
+        vals = np.array([fem.assemble_scalar(F) for F in self._scalar_forms], dtype=float)
+        glob = np.empty_like(vals)
+        self.comm.Allreduce(vals, glob, op=MPI.SUM)
+        vals = glob
         length, vint, phiint = vals[:3]
         out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length}
         fem_v1 = self.out_funcs["v_x"]

@@ -430,7 +430,9 @@ def _error_norm(model: ChuteModel, e: np.ndarray, new: np.ndarray, nu: dict,
     ev = np.abs(e[model.idx_u]).max(initial=0.0)
     vmax = np.abs(new[model.idx_u]).max(initial=0.0)
     ef = np.abs(e[model.idx_f]).max(initial=0.0) if model.idx_f is not None else 0.0
-    ev, vmax, ef = comm.allreduce(np.array([ev, vmax, ef]), op=MPI.MAX)
+    loc, glob = np.array([ev, vmax, ef], dtype=float), np.empty(3)
+    comm.Allreduce(loc, glob, op=MPI.MAX)
+    ev, vmax, ef = glob
     return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
 
 

@@ -62,13 +62,17 @@ Discretisation
 
 Time integration and the layer height
 -------------------------------------
-``scipy.integrate.solve_ivp(method="BDF")`` with a sparse Jacobian pattern
-(``jac_sparsity``).  Following Algorithm 1 of the paper, the grid is rescaled to h(t)
+``scipy.integrate.solve_ivp(method="BDF")`` with a sparse finite-difference Jacobian
+(see below).  Following Algorithm 1 of the paper, the grid is rescaled to h(t)
 between integration intervals while the nodal values are kept: the solver integrates
 over intervals of length ``h_update_interval`` (default 1.0; the paper uses its output
 step 0.1) with h frozen, then sets h = h_min phi_max / mean(phi) from the current state
 and continues (each interval is a fresh solve_ivp call, started with the last accepted
-step size of the previous one).  This is a first-order splitting in time, O(interval).
+step size of the previous one).  This is a first-order splitting in time, O(interval):
+on 100 cells, v_avg during spin-up (t <= 300) moves by ~1e-4 (relative) between intervals
+1.0 and 0.1, and by ~2e-3 at interval 10; the binary y_com at t = 6000 moves by ~1e-4 d
+between intervals 1 and 50.  Diagnostics at time t use h(t) = h_min phi_max / mean(phi)
+of the state at t (at interval ends this is the height the next interval uses).
 
 Pressure in the Jacobian (``pressure=`` option)
 -----------------------------------------------
@@ -76,12 +80,17 @@ P contains the column integral M, which couples each cell to every cell above it
 exact Jacobian is block upper-Hessenberg (row k depends on columns >= k - 1) and no
 columns can be grouped for finite differencing.  Two treatments are provided:
 
-* ``"lagged"`` (default): the cell masses ``phi rho_mix dy`` that make up M are frozen
-  over each h-interval, exactly like h itself (which is the integral of phi).  The local
-  P-I relation (a(I), I) stays fully implicit.  The RHS is then local and its Jacobian is
-  block tridiagonal (3-point stencil), which BDF differences in 3 N evaluations.  The
-  error is of the same first order in ``h_update_interval`` as the h update the paper
-  already makes, and steady states are unchanged (lagged = current once steady).
+* ``"lagged"`` (default): the cell masses ``phi rho_mix dy`` that make up M are taken
+  from the state at the start of each h-interval and extrapolated linearly in time over
+  the interval, at the rate d(phi rho_mix)/dt measured over the previous interval (on a
+  fixed grid); ``extrapolate_mass=False`` freezes them instead, like h.  The local P-I
+  relation (a(I), I) stays fully implicit.  The RHS is then local in y and its Jacobian
+  is block tridiagonal (3-point stencil), differenced in 3 N + 1 RHS evaluations by a
+  3-colouring of the cells (``ColouredJacobian``; ``jacobian="sparsity"`` hands the same
+  pattern to solve_ivp's ``jac_sparsity`` instead, which is slower only because it
+  re-colours the pattern at every solve_ivp call).  Steady states are unchanged (lagged
+  = current once steady).  With the extrapolation, lagged and coupled runs agree to
+  ~1e-5 in v_avg at interval 1.0 (frozen masses: ~6e-4 during spin-up).
 * ``"coupled"``: M is rebuilt from the current state in every RHS evaluation (the
   implicit phi(I) - M relation down the column is solved by ``n_fixed_point``
   fixed-point sweeps, contraction factor about beta I / (2 phi) ~ 0.03), with the full
@@ -134,6 +143,7 @@ class LaggedMass:
     t0: float
 
     def at(self, t: float) -> FloatArray:
+        """Cell masses at time t."""
         return self.m0 + (t - self.t0) * self.rate
 
 
@@ -194,8 +204,9 @@ class ChuteModel:
     def pressure(self, mass_above: FloatArray, g_scaled: FloatArray) -> FloatArray:
         """Solve P = g cos(th) (1 - a(I) tan(th)) M with I = G / sqrt(P) for P.
 
-        With s = sqrt(P), A = g cos(th) M: s^3 - A alpha0 s - A alpha1 G = 0.  Newton from
-        the upper bound s0 = sqrt(p) + q / (2 p) converges monotonically (convex cubic).
+        With s = sqrt(P), A = g cos(th) M, p = A alpha0, q = A alpha1 G: s^3 - p s - q = 0.
+        Newton from the upper bound s0 = sqrt(p) + q / (2 p) converges monotonically
+        (the cubic is convex and increasing for s >= sqrt(p)).
         """
         tan = np.tan(self.theta)
         a_cap = G * np.cos(self.theta) * mass_above + self.p_floor
@@ -403,10 +414,12 @@ def initial_profiles(
 
     * ``"mixed"``: f_i = composition_i everywhere.
     * ``"heavy_base"`` / ``"light_base"``: layers ordered by decreasing / increasing
-      density from the base, layer i of thickness composition_i h, joined by sigmoids
-      S((y - Y) / width) with S(x) = 1 / (1 + e^-x) (no interface at y = 0 or h)::
+      density from the base, the k-th layer from the base (k = 1..N) of thickness
+      composition h, between Y_{k-1} and Y_k, joined by sigmoids of width w::
 
-          f_i = S((y - Y_{i-1}) / w) - S((y - Y_i) / w),  S := 1 below the base, 0 above h
+          f = U_{k-1}(y) - U_k(y),   U_j(y) = S((y - Y_j) / w),   S(x) = 1 / (1 + e^-x),
+
+      with U_0 = 1 and U_N = 0 (no interface at y = 0 or h), so that sum_i f_i = 1.
 
     * an array of shape (N, n): used as given.
     """
@@ -422,13 +435,12 @@ def initial_profiles(
         raise ValueError(f"unknown initial state {initial!r}")
     order = np.argsort(-ratios if initial == "heavy_base" else ratios, kind="stable")
     tops = h * np.cumsum(composition[order])
-    step = np.empty((nspec + 1, y.size))
-    step[0] = 1.0
-    step[-1] = 0.0
-    for k in range(1, nspec):  # loop over interfaces, not cells
-        step[k] = 0.5 * (1.0 + np.tanh(0.5 * (tops[k - 1] - y) / width))
+    above = np.empty((nspec + 1, y.size))  # U_j: about 1 above interface j, 0 below
+    above[0] = 1.0
+    above[-1] = 0.0
+    above[1:-1] = 0.5 * (1.0 + np.tanh(0.5 * (y[None, :] - tops[:-1, None]) / width))
     f = np.empty((nspec, y.size))
-    f[order] = step[:-1] - step[1:]
+    f[order] = above[:-1] - above[1:]
     return f
 
 
@@ -557,16 +569,16 @@ def solve(
         record(0.0, u, h)
     first_step: float | None = None
     lag: LaggedMass | None = None
+    bulk_rate = np.zeros(n)  # d(phi rho_mix)/dt over the previous interval, fixed grid
+    col = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
     for t0, t1 in itertools.pairwise(bounds):
-        f, v = model.split(u)
-        col = model.column(f, v, h, sweeps=_DIAG_SWEEPS)
-        phi_guess = col["phi"]
+        dy = h / n
         if pressure == "lagged":
-            mass = col["phi"] * col["rho_c"] * (h / n)
-            rate = np.zeros(n)
-            if lag is not None and extrapolate_mass:
-                rate = (mass - lag.m0) / (t0 - lag.t0)
-            lag = LaggedMass(m0=mass, rate=rate, t0=float(t0))
+            lag = LaggedMass(
+                m0=col["phi"] * col["rho_c"] * dy,
+                rate=bulk_rate * dy if extrapolate_mass else np.zeros(n),
+                t0=float(t0),
+            )
         inside = t_out[(t_out > t0) & (t_out <= t1)]
         sol = solve_ivp(
             model.rhs,
@@ -576,7 +588,7 @@ def solve(
             rtol=rtol,
             atol=atol,
             **jac_options,
-            args=(h, lag, phi_guess),
+            args=(h, lag, col["phi"]),
             dense_output=inside.size > 0,
             first_step=None if first_step is None else min(first_step, t1 - t0),
         )
@@ -590,8 +602,10 @@ def solve(
             record(float(t), sol.y[:, -1] if t == t1 else sol.sol(t), h)
         u = sol.y[:, -1]
         # Algorithm 1: rescale the grid to the new height, keeping the nodal values.
-        f, v = model.split(u)
-        h = h_min * PHI_MAX / model.column(f, v, h, sweeps=_DIAG_SWEEPS)["phi"].mean()
+        col_end = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
+        bulk_rate = (col_end["phi"] * col_end["rho_c"] - col["phi"] * col["rho_c"]) / (t1 - t0)
+        h = h_min * PHI_MAX / col_end["phi"].mean()
+        col = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
 
     if "jac" in jac_options:
         stats["nfev"] += jac_options["jac"].nfev

@@ -10,7 +10,15 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from benchmarks.baselines.mol_chute import I0, MU_M, MU_S, ChuteModel, solve
+from benchmarks.baselines.mol_chute import (
+    I0,
+    MU_M,
+    MU_S,
+    ChuteModel,
+    LaggedMass,
+    initial_profiles,
+    solve,
+)
 
 THETA = np.radians(25.0)
 
@@ -50,11 +58,11 @@ def test_plug_acceleration_from_rest(lagged: bool) -> None:
     f = np.full((2, n), 0.5)
     v = 1e-6 * (np.arange(n) + 0.5) * h / n
     u = model.join(f, v)
-    cell_mass = None
+    lag = None
     if lagged:
         col = model.column(f, v, h, sweeps=10)
-        cell_mass = col["phi"] * col["rho_c"] * h / n
-    dudt = model.rhs(0.0, u, h, cell_mass, None)
+        lag = LaggedMass(m0=col["phi"] * col["rho_c"] * h / n, rate=np.zeros(n), t0=0.0)
+    dudt = model.rhs(0.0, u, h, lag, None)
     expected = np.sin(THETA) - MU_S * np.cos(THETA) * (1.0 - _a(0.0) * np.tan(THETA))
     assert expected == pytest.approx(0.1080, abs=5e-5)
     np.testing.assert_allclose(dudt[n:], expected, rtol=1e-4)  # velocity block
@@ -84,6 +92,23 @@ def test_monodisperse_bagnold_steady_state() -> None:
     assert res["v_avg"][-1] == pytest.approx(0.6 * coef * h**1.5, rel=0.01)
 
 
+@pytest.mark.parametrize("initial", ["heavy_base", "light_base"])
+def test_layered_initial_states(initial: str) -> None:
+    """Sigmoid layers of thickness composition_i h, ordered by density from the base."""
+    ratios, comp = np.array([2.0, 1.0, 3.0]), np.array([0.3, 0.5, 0.2])
+    h, n = 24.0, 240
+    y = (np.arange(n) + 0.5) * h / n
+    f = initial_profiles(ratios, comp, initial, y, h, width=0.5)
+    np.testing.assert_allclose(f.sum(axis=0), 1.0, atol=1e-14)
+    np.testing.assert_allclose(f.mean(axis=1), comp, atol=1e-4)
+    order = [2, 0, 1] if initial == "heavy_base" else [1, 0, 2]  # species from the base up
+    tops = h * np.cumsum(comp[order])
+    centres = np.concatenate([[0.0], tops[:-1]]) + 0.5 * h * comp[order]
+    for species, centre in zip(order, centres, strict=True):
+        k = int(np.argmin(np.abs(y - centre)))
+        assert f[species, k] > 0.99
+
+
 @pytest.mark.parametrize(
     ("ratios", "composition", "initial"),
     [((1.0, 2.0), (0.3, 0.7), "light_base"), ((3.0, 1.0, 2.0), (0.2, 0.5, 0.3), "mixed")],
@@ -106,8 +131,12 @@ def test_species_volume_conservation(
     if initial == "mixed":
         np.testing.assert_allclose(mean_f[0], composition, atol=1e-12)
     assert res["f"].min() > -1e-6
-    # segregation has started: the heaviest species sits lowest
-    assert np.argmin(res["ycom"][-1]) == int(np.argmax(ratios))
+    # segregation has started: relative to the layer, the heaviest species sinks and the
+    # lightest rises
+    rel = res["ycom"] / res["h"][:, None]
+    heavy, light = int(np.argmax(ratios)), int(np.argmin(ratios))
+    assert rel[-1, heavy] < rel[0, heavy] - 0.005
+    assert rel[-1, light] > rel[0, light] + 0.001
 
 
 def test_binary_centre_of_mass_near_exact_steady_value() -> None:
@@ -121,10 +150,17 @@ def test_binary_centre_of_mass_near_exact_steady_value() -> None:
 
 
 def test_lagged_pressure_matches_coupled() -> None:
-    """Freezing the column mass over an h-interval changes the transient negligibly."""
+    """Lagging the column mass over an h-interval changes the transient negligibly.
+
+    Extrapolated masses (default) agree with the fully coupled column to ~3e-5 in v_avg
+    during spin-up; frozen masses to ~7e-4.
+    """
     kwargs = dict(t_end=100.0, cells=20, h_update_interval=1.0, output_times=[20.0, 100.0])
-    lag = solve(pressure="lagged", **kwargs)
     cpl = solve(pressure="coupled", **kwargs)
-    np.testing.assert_allclose(lag["v_avg"], cpl["v_avg"], rtol=2e-3)
-    np.testing.assert_allclose(lag["ycom"], cpl["ycom"], rtol=1e-4)
-    np.testing.assert_allclose(lag["h"], cpl["h"], rtol=1e-4)
+    lag = solve(pressure="lagged", **kwargs)
+    frozen = solve(pressure="lagged", extrapolate_mass=False, **kwargs)
+    np.testing.assert_allclose(lag["v_avg"], cpl["v_avg"], rtol=1e-4)
+    np.testing.assert_allclose(lag["ycom"], cpl["ycom"], rtol=1e-5)
+    np.testing.assert_allclose(lag["h"], cpl["h"], rtol=1e-5)
+    np.testing.assert_allclose(frozen["v_avg"], cpl["v_avg"], rtol=2e-3)
+    np.testing.assert_allclose(frozen["ycom"], cpl["ycom"], rtol=1e-4)

@@ -1,0 +1,322 @@
+"""PNG figures of a run folder, in the style of the paper's figures (matplotlib, Agg backend).
+
+:func:`plot_run` reads ``diagnostics.csv`` and, if present, ``profiles.h5`` and ``config.toml``
+(see :mod:`feseg.output`) and writes
+
+* ``profiles.png``: f_i, v_x, P, tau, I and phi against depth y at the profile times;
+* ``spacetime_<name>.png``: f_<name> over (t, y), y = xi h(t), for each species;
+* ``centre_of_mass.png``: the species' centres of mass and the layer height h(t);
+* ``velocity.png``: v_avg(t) and v_surface(t), the v_avg peak marked and annotated.
+
+Units as in :mod:`feseg.params`: lengths in d, times in sqrt(d/g), velocities in sqrt(g d),
+stresses in m_L g / d^2. This module uses only numpy, h5py and matplotlib (imported when
+needed) and reads the files itself, not through :mod:`feseg.output`; it imports no dolfinx,
+although importing the ``feseg`` package still loads it (``feseg/__init__.py``).
+"""
+
+from __future__ import annotations
+
+import csv
+import tomllib
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+T_LABEL = r"$t\ /\ \sqrt{d/g}$"
+Y_LABEL = r"$y\ /\ d$"
+V_LABEL = r"$v\ /\ \sqrt{g d}$"
+STRESS = r"(m_L g / d^2)"
+PROFILE_FIELDS: list[tuple[str, str]] = [
+    ("v_x", r"$v_x\ /\ \sqrt{g d}$"),
+    ("P", rf"$P\ /\ {STRESS}$"),
+    ("tau", rf"$\tau\ /\ {STRESS}$"),
+    ("I", r"$I$"),
+    ("phi", r"$\phi$"),
+]
+ZOOM_BULK = {"I": "I", "phi": "φ"}  # fields whose free-surface node (P = 0) is an outlier
+DPI = 150
+
+
+def velocity_peak(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """The (time, value) of the maximum of ``v(t)``, ignoring NaNs; (nan, nan) if none."""
+    t, v = np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(v)
+    if not ok.any():
+        return float("nan"), float("nan")
+    i = int(np.argmax(np.where(ok, v, -np.inf)))
+    return float(t[i]), float(v[i])
+
+
+def read_diagnostics(path: str | Path) -> dict[str, np.ndarray]:
+    """``diagnostics.csv`` as columns of floats (empty cells become NaN)."""
+    path = Path(path)
+    with path.open(newline="") as fh:
+        header = next(csv.reader(fh), [])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "Empty input file" for a header-only CSV
+        data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float, ndmin=2)
+    data = data.reshape(-1, len(header)) if data.size else np.empty((0, len(header)))
+    return {c: data[:, i] for i, c in enumerate(header)}
+
+
+def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
+    """Write the PNG figures of the run in ``outdir`` there; returns the paths written.
+
+    Figures whose data are missing are skipped: without profiles.h5 only the CSV-based ones
+    (centre_of_mass.png, velocity.png) are written, and spacetime_<name>.png only for the
+    species whose f_<name> is recorded in /spacetime.
+    """
+    outdir = Path(outdir)
+    cols = read_diagnostics(outdir / "diagnostics.csv")
+    cfg = _read_config(outdir / "config.toml")
+    title = _case_title(cfg)
+    written: list[Path] = []
+    h5path = outdir / "profiles.h5"
+    names = _species(cols)
+    if h5path.exists():
+        import h5py
+
+        with h5py.File(h5path, "r") as fh:
+            names = _species(cols, fh)
+            written += _profiles_figure(fh, names, outdir / "profiles.png", title, dpi)
+            written += _spacetime_figures(fh, names, outdir, title, dpi)
+    written += _centre_of_mass_figure(cols, names, outdir / "centre_of_mass.png", title, dpi)
+    written += _velocity_figure(cols, outdir / "velocity.png", title, dpi)
+    return written
+
+
+def _pyplot() -> Any:
+    """matplotlib.pyplot on the non-interactive Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path, dpi: int, metadata: dict[str, str] | None = None) -> list[Path]:
+    """Save ``fig`` to ``path`` as PNG and close it."""
+    plt = _pyplot()
+    try:
+        fig.savefig(path, dpi=dpi, metadata=metadata)
+    finally:
+        plt.close(fig)
+    return [path]
+
+
+def _read_config(path: Path) -> dict[str, Any]:
+    """The run's resolved config, or {} if missing or unreadable."""
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError):
+        return {}
+
+
+def _case_title(cfg: dict[str, Any]) -> str:
+    """A one-line description of the case, e.g. 'light:heavy = 1:2, mixed, θ = 25°'."""
+    mix, parts = cfg.get("mixture", {}), []
+    names, ratios = mix.get("names", []), mix.get("density_ratios", [])
+    if names and len(ratios) == len(names) and len(names) > 1:
+        parts.append(":".join(names) + " = " + ":".join(f"{r:g}" for r in ratios))
+    elif names:
+        parts.append(", ".join(names))
+    if "initial" in mix and len(names) > 1:
+        parts.append(str(mix["initial"]))
+    theta = cfg.get("chute", {}).get("theta_deg")
+    if theta is not None:
+        parts.append(f"θ = {theta:g}°")
+    return ", ".join(parts)
+
+
+def _species(cols: dict[str, np.ndarray], fh: Any = None) -> list[str]:
+    """Species names from profiles.h5's root attribute, else from the ycom_ columns."""
+    if fh is not None and "species" in fh.attrs:
+        raw = np.atleast_1d(fh.attrs["species"])
+        return [n.decode() if isinstance(n, bytes) else str(n) for n in raw]
+    return [c.removeprefix("ycom_") for c in cols if c.startswith("ycom_")]
+
+
+def _suptitle(fig: Any, head: str, title: str) -> None:
+    fig.suptitle(f"{head}\n{title}" if title else head, fontsize="medium")
+
+
+def _time_colours(n: int) -> list[Any]:
+    """One colour per profile time, dark (early) to light (late)."""
+    plt = _pyplot()
+    return [plt.get_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, max(n, 1))]
+
+
+def _profiles_figure(fh: Any, names: list[str], path: Path, title: str,
+                     dpi: int = DPI) -> list[Path]:
+    """profiles.png from /avg (else /raw): 2x3 panels against y, one colour per time."""
+    kind = "avg" if len(fh.get("avg", {})) else "raw"
+    groups = sorted(fh.get(kind, {}).values(), key=lambda g: float(g.attrs.get("t", 0.0)))
+    if not groups:
+        return []
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 3, figsize=(12, 7.5), sharey=True, layout="constrained")
+    colours, styles = _time_colours(len(groups)), ["-", "--", ":", "-."]
+    ax_f = axes.flat[0]
+    for g, c in zip(groups, colours, strict=True):
+        y, label = g["y"][()], f"t = {float(g.attrs.get('t', np.nan)):g}"
+        for i, n in enumerate(names):
+            if f"f_{n}" in g:
+                ax_f.plot(g[f"f_{n}"][()], y, color=c, ls=styles[i % len(styles)])
+        for ax, (key, _) in zip(axes.flat[1:], PROFILE_FIELDS, strict=True):
+            if key in g:
+                ax.plot(g[key][()], y, color=c, label=label)
+    for ax, (key, _) in zip(axes.flat[1:], PROFILE_FIELDS, strict=True):
+        if key in ZOOM_BULK:
+            _zoom_below_surface(ax, [g[key][()] for g in groups if key in g],
+                                [g["y"][()] for g in groups if key in g], ZOOM_BULK[key])
+    ax_f.set_xlabel(r"$f_i$")
+    ax_f.set_xlim(-0.02, 1.02)
+    for i, n in enumerate(names):
+        ax_f.plot([], [], color="k", ls=styles[i % len(styles)], label=n)
+    ax_f.legend(loc="best", fontsize="small", title="species")
+    for ax, (_, label) in zip(axes.flat[1:], PROFILE_FIELDS, strict=True):
+        ax.set_xlabel(label)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(Y_LABEL)
+    for ax in axes.flat:
+        ax.set_ylim(bottom=0.0)
+        ax.grid(alpha=0.3)
+    axes.flat[1].legend(loc="best", fontsize="small", title=r"$t\ /\ \sqrt{d/g}$")
+    head = "instantaneous profiles (/raw)"
+    if kind == "avg":
+        snaps = groups[0].attrs.get("snapshots")
+        each = "" if snaps is None else f", {int(snaps)} snapshots each"
+        head = f"time-averaged profiles (/avg{each})"
+    _suptitle(fig, head, title)
+    return _save(fig, path, dpi)
+
+
+def _zoom_below_surface(ax: Any, values: list[np.ndarray], ys: list[np.ndarray],
+                        symbol: str) -> None:
+    """Fit the x range to the nodes below the free surface; note the surface node if off scale.
+
+    At the surface node P = 0, so I (regularised by the pressure floor) is several times its
+    bulk value and phi correspondingly low; on a common axis they would hide the bulk profile.
+    """
+    bulk = [v[np.arange(v.size) != np.argmax(y)] for v, y in zip(values, ys, strict=True)]
+    bulk_all = np.concatenate([b for b in bulk if b.size] or [np.empty(0)])
+    full = np.concatenate(values or [np.empty(0)])
+    bulk_all, full = bulk_all[np.isfinite(bulk_all)], full[np.isfinite(full)]
+    if bulk_all.size == 0:
+        return
+    lo, hi = float(bulk_all.min()), float(bulk_all.max())
+    pad = max(0.08 * (hi - lo), 0.02 * max(abs(hi), abs(lo)), 1e-12)
+    lo, hi = lo - pad, hi + pad
+    if full.min() >= lo and full.max() <= hi:
+        return
+    ax.set_xlim(lo, hi)
+    out = full[(full < lo) | (full > hi)]
+    ax.text(0.03, 0.97, f"surface node off scale:\n{symbol} = {out.min():.3g} to {out.max():.3g}"
+            if out.size > 1 else f"surface node off scale:\n{symbol} = {out[0]:.3g}",
+            transform=ax.transAxes, va="top", ha="left", fontsize="small", color="0.3",
+            bbox={"boxstyle": "round", "fc": "white", "ec": "0.8"})
+
+
+def _spacetime_figures(fh: Any, names: list[str], outdir: Path, title: str,
+                       dpi: int = DPI) -> list[Path]:
+    """spacetime_<name>.png: f_<name> over (t, y = xi h(t)) for each species recorded."""
+    st = fh.get("spacetime")
+    if st is None or not {"t", "h", "xi"} <= set(st):
+        return []
+    t, h, xi = st["t"][()], st["h"][()], st["xi"][()]
+    n_t = min(t.size, h.size)
+    if n_t == 0 or xi.size == 0:
+        return []
+    plt = _pyplot()
+    t_e = _edges(t[:n_t])
+    h_e = np.interp(t_e, t[:n_t], h[:n_t]) if n_t > 1 else np.full(2, h[0])
+    tt = np.broadcast_to(t_e[:, None], (n_t + 1, xi.size + 1))
+    yy = _edges(xi)[None, :] * h_e[:, None]
+    written: list[Path] = []
+    for n in names:
+        key = f"f_{n}"
+        if key not in st or st[key].shape[0] < n_t or st[key].ndim != 2:
+            continue
+        f = np.ma.masked_invalid(st[key][:n_t, :])
+        fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+        mesh = ax.pcolormesh(tt, yy, f, shading="auto", cmap="viridis", vmin=0.0, vmax=1.0,
+                             rasterized=True)
+        fig.colorbar(mesh, ax=ax, label=key)
+        ax.plot(t[:n_t], h[:n_t], color="k", lw=0.8, label=r"$h(t)$")
+        ax.set_xlabel(T_LABEL)
+        ax.set_ylabel(Y_LABEL)
+        ax.set_ylim(0.0, 1.02 * float(np.nanmax(h[:n_t])))
+        ax.legend(loc="lower right", fontsize="small")
+        _suptitle(fig, f"concentration of {n}", title)
+        written += _save(fig, outdir / f"spacetime_{n}.png", dpi)
+    return written
+
+
+def _edges(x: np.ndarray) -> np.ndarray:
+    """Cell edges for the sorted centres ``x``: the midpoints, and x[0], x[-1] at the ends."""
+    if x.size == 1:
+        return np.array([x[0] - 0.5, x[0] + 0.5])
+    return np.concatenate([x[:1], 0.5 * (x[1:] + x[:-1]), x[-1:]])
+
+
+def _centre_of_mass_figure(cols: dict[str, np.ndarray], names: list[str], path: Path,
+                           title: str, dpi: int = DPI) -> list[Path]:
+    """centre_of_mass.png: ycom_<name>(t) for each species, h(t) dashed."""
+    t = cols.get("t")
+    if t is None:
+        return []
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    for n in names:
+        if f"ycom_{n}" in cols:
+            ax.plot(t, cols[f"ycom_{n}"], label=n)
+    if "h" in cols:
+        ax.plot(t, cols["h"], "k--", lw=1.0, label=r"$h$")
+        ax.plot(t, 0.5 * cols["h"], color="0.5", ls=":", lw=1.0, label=r"$h/2$")
+    ax.set_xlabel(T_LABEL)
+    ax.set_ylabel(r"$y_{\mathrm{com}}\ /\ d$")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    _suptitle(fig, "species centres of mass", title)
+    return _save(fig, path, dpi)
+
+
+def _velocity_figure(cols: dict[str, np.ndarray], path: Path, title: str,
+                     dpi: int = DPI) -> list[Path]:
+    """velocity.png: v_avg(t) and v_surface(t), the v_avg peak marked and annotated.
+
+    The peak is also stored in the PNG's text metadata (key ``v_avg_peak``, "t v").
+    """
+    t = cols.get("t")
+    if t is None:
+        return []
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    metadata: dict[str, str] = {}
+    if "v_surface" in cols:
+        ax.plot(t, cols["v_surface"], color="C1", ls="--", label=r"$v_{\mathrm{surface}}$")
+    if "v_avg" in cols:
+        ax.plot(t, cols["v_avg"], color="C0", label=r"$v_{\mathrm{avg}}$")
+        t_pk, v_pk = velocity_peak(t, cols["v_avg"])
+        if np.isfinite(t_pk):
+            at_end = t_pk >= np.nanmax(t)  # still rising at the end: a maximum, not a peak
+            text = f"{'max' if at_end else 'peak'} {v_pk:.3g} at t = {t_pk:g}"
+            right = t_pk > 0.5 * (np.nanmin(t) + np.nanmax(t))
+            ax.plot([t_pk], [v_pk], "o", color="C3", ms=6, zorder=3)
+            ax.annotate(text + (" (end of run)" if at_end else ""), (t_pk, v_pk),
+                        xytext=(-10 if right else 10, -22), textcoords="offset points",
+                        ha="right" if right else "left", fontsize="small", color="C3",
+                        arrowprops={"arrowstyle": "-", "color": "C3"})
+            metadata["v_avg_peak"] = f"{t_pk!r} {v_pk!r}"
+    ax.set_xlabel(T_LABEL)
+    ax.set_ylabel(V_LABEL)
+    ax.set_ylim(bottom=0.0)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    _suptitle(fig, "depth-averaged and surface velocity", title)
+    return _save(fig, path, dpi, metadata)

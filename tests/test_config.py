@@ -1,0 +1,76 @@
+"""Bad input gives one clear line naming the key, and exit status 2 (no traceback)."""
+
+import subprocess
+import sys
+
+import pytest
+
+from feseg.cli import main
+from feseg.params import ConfigError, load_config, parse_override
+
+BASE = """[mixture]
+names = ["light", "heavy"]
+density_ratios = [1.0, 2.0]
+composition = [0.5, 0.5]
+"""
+
+
+def test_five_line_config_uses_the_paper_defaults(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    cfg = load_config(p)
+    assert cfg["chute.theta_deg"] == 25.0 and cfg["segregation.b"] == 0.041
+    assert cfg["rheology.I0"] == 0.434 and cfg.n_species == 2
+
+
+@pytest.mark.parametrize("override,key", [
+    ("mixture.composition=[0.6, 0.5]", "mixture.composition"),
+    ("mixture.composition=[1.2, -0.2]", "mixture.composition"),
+    ("mixture.density_ratios=[1.0, -2.0]", "mixture.density_ratios"),
+    ("mixture.density_ratios=[1.0]", "mixture.density_ratios"),
+    ("mixture.initial=sideways", "mixture.initial"),
+    ("mixture.initial=/no/such/profile.csv", "mixture.initial"),
+    ("chute.theta_deg=15", "chute.theta_deg"),
+    ("chute.theta_deg=45", "chute.theta_deg"),
+    ("numerics.cells=1", "numerics.cells"),
+    ("numerics.integrator=rk4", "numerics.integrator"),
+    ("rheology.anisotropy=sometimes", "rheology.anisotropy"),
+    ("chute.length=3", "chute.length"),
+])
+def test_bad_input_names_the_key(tmp_path, override, key):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    with pytest.raises(ConfigError) as e:
+        load_config(p, [override])
+    assert e.value.key == key
+    assert key in str(e.value)
+
+
+def test_theta_error_states_the_allowed_range(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    with pytest.raises(ConfigError, match=r"theta in \(19\.39, 35\.29\) deg"):
+        load_config(p, ["chute.theta_deg=15"])
+
+
+def test_unreadable_profile_file(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("y,f1\n0,oops\n")
+    p = tmp_path / "c.toml"
+    p.write_text(BASE + f'initial = "{bad}"\n')
+    assert main(["run", str(p), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+
+
+def test_cli_exits_2_without_traceback(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    r = subprocess.run([sys.executable, "-m", "feseg.cli", "run", str(p), "--set",
+                        "mixture.composition=[0.7, 0.7]"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "mixture.composition" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_override_parsing():
+    assert parse_override("numerics.cells=50") == ("numerics.cells", 50)
+    assert parse_override("mixture.initial=heavy-near-base") == ("mixture.initial",
+                                                                 "heavy-near-base")
