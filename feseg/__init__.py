@@ -12,5 +12,5 @@ __version__ = "0.1.0"
 
 if not dolfinx.__version__.startswith("0.11"):
     raise ImportError(
-        f"feseg needs DOLFINx 0.11 (the PyPI wheel dolfinx-solver-real), found {dolfinx.__version__}"
+        f"feseg needs DOLFINx 0.11 (PyPI wheel dolfinx-solver-real), found {dolfinx.__version__}"
     )

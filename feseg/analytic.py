@@ -67,7 +67,7 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(20)
 # --------------------------------------------------------------------------------------------
 
 
-def jfp_friction(I: ArrayLike, mu_s: float, mu_m: float, I0: float) -> NDArray[np.float64]:  # noqa: E741
+def jfp_friction(I: ArrayLike, mu_s: float, mu_m: float, I0: float) -> NDArray[np.float64]:
     """JFP friction law mu(I) = mu_s + (mu_m - mu_s) / (1 + I0 / I).
 
     Evaluated as mu_s + (mu_m - mu_s) I / (I + I0), so I = 0 gives mu_s without a division by 0.
@@ -86,7 +86,7 @@ def jfp_friction(I: ArrayLike, mu_s: float, mu_m: float, I0: float) -> NDArray[n
 
 
 def anisotropy(
-    I: ArrayLike,  # noqa: E741
+    I: ArrayLike,
     kind: str = "variable",
     a_const: float = 0.35 / 3.0,
 ) -> NDArray[np.float64]:

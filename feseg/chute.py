@@ -86,7 +86,7 @@ class ChuteModel:
         self.comm = comm
         self.N = cfg.n_species
         self.masses = [float(m) for m in cfg.masses]
-        nu, rh = cfg.sections["numerics"], cfg.sections["rheology"]
+        nu = cfg.sections["numerics"]
         self.k = k = nu["degree"]
         self.h_ref = cfg["chute.h_min"]
         self.h = self.h_ref
@@ -188,7 +188,6 @@ class ChuteModel:
         L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
         D = kinematics.strain_rate(L)
         gdot = kinematics.shear_rate(D, rh["shear_rate_eps"])
-        m_mix = segregation.mixture_mass(f, self.masses)
         rho_mix = segregation.mixture_density(f, self.masses)
         P = rheology.pressure_from_normal_stress(
             sigma, gdot, rho_mix, self.tan, rh["anisotropy"], rh["a_constant"], rh["pressure_min"])

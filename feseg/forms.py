@@ -41,5 +41,5 @@ def species_residual(f_t: Any, f: Any, w: Any, flux: Any, u_plane: Any | None, d
 
 def lithostatic_residual(sigma: Any, q: Any, weight: Any, normal_up: Any, dx: Any) -> Any:
     """Least-squares residual of d sigma/dn = -weight: int (sigma_n + weight) q_n dx."""
-    dn = lambda z: ufl.dot(ufl.grad(z), normal_up)  # noqa: E731
+    dn = lambda z: ufl.dot(ufl.grad(z), normal_up)
     return (dn(sigma) + weight) * dn(q) * dx

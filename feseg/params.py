@@ -169,7 +169,10 @@ def load_config(
             raise ConfigError("config", f"file not found: {path}") from e
         except tomllib.TOMLDecodeError as e:
             raise ConfigError("config", f"{path} is not valid TOML: {e}") from e
-    items = overrides.items() if isinstance(overrides, dict) else map(parse_override, overrides or [])
+    if isinstance(overrides, dict):
+        items = list(overrides.items())
+    else:
+        items = [parse_override(o) for o in overrides or []]
     for key, value in items:
         sec, _, k = key.partition(".")
         raw.setdefault(sec, {})[k] = value

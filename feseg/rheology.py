@@ -63,7 +63,7 @@ def steady_inertial_number(
 
 
 def smooth_max(x: Any, floor: float) -> Any:
-    """max(x, floor) smoothed: (x + sqrt(x^2 + floor^2)) / 2 (> 0, C-infinity, ~x for x >> floor)."""
+    """max(x, floor) smoothed: (x + sqrt(x^2 + floor^2)) / 2 (> 0, smooth, ~x for x >> floor)."""
     return 0.5 * (x + _sqrt(x * x + floor * floor))
 
 

@@ -198,7 +198,7 @@ def simulate(
 
     # ---- output schedule (exact times)
     every = out["every"]
-    diag_times = [k * every for k in range(int(math.floor(t_end / every + 1e-9)) + 1)]
+    diag_times = [k * every for k in range(math.floor(t_end / every + 1e-9) + 1)]
     if diag_times[-1] < t_end - 1e-9:
         diag_times.append(t_end)
     prof_times = [tp for tp in out["profile_times"] if tp <= t_end + 1e-9]
@@ -211,7 +211,7 @@ def simulate(
                 if ts >= 0:
                     events.append((round(ts, 10), "avg", k))
     xd = out["xdmf_every"]
-    events += [(k * xd, "xdmf", 0) for k in range(int(math.floor(t_end / xd + 1e-9)) + 1)]
+    events += [(k * xd, "xdmf", 0) for k in range(math.floor(t_end / xd + 1e-9) + 1)]
     events.sort(key=lambda e: (e[0], e[1]))
     ev_i = 0
     if resume_t is not None:
@@ -233,9 +233,10 @@ def simulate(
             store = ProfileStore(outdir / "profiles.h5", names, model.xi, resume_t)
             (outdir / "config.toml").write_text(
                 cfg.to_toml(f"# resolved configuration, feseg {feseg.__version__}\n"))
-        xdmf = XDMFFile(comm, str(outdir / "fields.xdmf"), "a" if resume else "w")
-        if not resume:
-            xdmf.write_mesh(model.msh)
+        # a killed writer can leave fields.h5 unopenable: a resumed run starts a new series
+        name = "fields.xdmf" if resume_t is None else f"fields_resumed_t{resume_t:g}.xdmf"
+        xdmf = XDMFFile(comm, str(outdir / name), "w")
+        xdmf.write_mesh(model.msh)
     rows: list[dict] = []
     warned = [False]
     last = {"dt": dt}

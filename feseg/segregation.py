@@ -55,7 +55,7 @@ def segregation_flux(
     i: int, f: Sequence[Any], masses: Sequence[float], inv_viscosity: Any, g_normal: float,
     c: float, d: float = 1.0, delta: float = 1e-9,
 ) -> Any:
-    """f_i v_i = -(g cos(theta) / (c pi eta d)) sum_j (m_i - m_j) f_i^+ f_j^+ (scalar, along e_n)."""
+    """f_i v_i = -(g cos(theta) / (c pi eta d)) sum_j (m_i - m_j) f_i^+ f_j^+ (along e_n)."""
     fi = positive_part(f[i], delta)
     s = sum((masses[i] - mj) * positive_part(fj, delta)
             for j, (mj, fj) in enumerate(zip(masses, f, strict=True)) if j != i)
@@ -92,8 +92,8 @@ __all__ = [
     "inverse_viscosity",
     "mixture_density",
     "mixture_mass",
-    "segregation_speed",
     "positive_part",
     "segregation_flux",
+    "segregation_speed",
     "species_flux",
 ]

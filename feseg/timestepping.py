@@ -66,7 +66,7 @@ def milne_factor(t_new: float, history: Sequence[float]) -> float:
     """
     q = len(history) - 1
     p = q + 1
-    mono = lambda s: (s - t_new) ** p / math.factorial(p)  # noqa: E731
+    mono = lambda s: (s - t_new) ** p / math.factorial(p)
     alpha = bdf_weights(t_new, history[:q])
     r = sum(a * mono(s) for a, s in zip(alpha[1:], history[:q], strict=True))
     c_corr = -r / alpha[0]

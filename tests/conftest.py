@@ -1,9 +1,8 @@
 """Shared fixtures. ``dolfinx_solver`` must be imported before dolfinx/petsc4py."""
 
-import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
-
 import gc
 
+import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 from mpi4py import MPI
 
 import pytest

@@ -79,7 +79,8 @@ def test_plug_acceleration(mono):
     The plug is rigid only as the shear-rate regularisation eps -> 0 (tau = mu P needs
     gdot >> eps), so eps = 1e-6 here; with eps = 1e-4 the plug shears and lags by ~5 %.
     """
-    res = run(mono, rheology__shear_rate_eps=1e-6, numerics__t_end=1.0, numerics__adaptive=False, numerics__dt=0.01,
+    res = run(mono, rheology__shear_rate_eps=1e-6, numerics__t_end=1.0,
+              numerics__adaptive=False, numerics__dt=0.01,
               numerics__integrator="bdf2", numerics__cells=60, output__every=0.5,
               prefix="plug_")
     th = math.radians(25.0)

@@ -68,7 +68,7 @@ def test_steady_profile_converges_to_exact(steady_runs):
     I = analytic.steady_inertial_number(THETA, rh["mu_s"], rh["mu_m"], rh["I0"])
     phi, a = rh["phi_max"] - rh["beta"] * I, (0.35 - 0.27 * I) / 3
     errs = []
-    for n, res in steady_runs.items():
+    for res in steady_runs.values():
         prof = res.model.profiles(res.model.w.x.array)
         ye, fe = floored_exact(res.model.h, 0.5, phi, a, res.model.pressure_floor)
         err = np.max(np.abs(prof["f_heavy"] - np.interp(prof["y"], ye, fe)))
