@@ -51,8 +51,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace, comm: MPI.Comm) -> int:
-    from feseg.run import SimulationError, simulate
+    import warnings
 
+    from feseg.run import SimulationError, UnstableStratificationWarning, simulate
+
+    # the run logs this warning itself (once, on rank 0); don't print it twice
+    warnings.simplefilter("ignore", UnstableStratificationWarning)
     cfg = load_config(args.config, args.overrides)
     out = args.out or Path("out") / args.config.stem
     try:
