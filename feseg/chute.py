@@ -254,6 +254,14 @@ class ChuteModel:
         top = np.flatnonzero(np.isclose(xi, 1.0))
         self._top = int(top[0]) if top.size else -1
 
+    def mean_packing_fraction(self, state: np.ndarray) -> float:
+        """mean(phi) = int phi dy / h of a state (for the layer height h_min phi_max / mean phi)."""
+        self.w_tmp.x.array[:] = state
+        loc = np.array([fem.assemble_scalar(self._scalar_forms[k]) for k in (0, 2)], dtype=float)
+        glob = np.empty_like(loc)
+        self.comm.Allreduce(loc, glob, op=MPI.SUM)
+        return float(glob[1] / glob[0])
+
     def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
         """h, v_avg, v_surface, mean phi and for each species y_com and mean f (from ``w_tmp``)."""
         if state is not None:

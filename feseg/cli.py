@@ -28,7 +28,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.h5")
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--plot", action="store_true", help="make the plots at the end")
-    r.add_argument("-v", "--verbose", action="store_true", help="log every rejected step")
+    r.add_argument("-v", "--verbose", action="store_true",
+                   help="log rejected steps even with --quiet")
     pl = sub.add_parser("plot", help="make PNG figures from a run folder")
     pl.add_argument("outdir", type=Path)
     return p
@@ -38,7 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``feseg`` console script."""
     args = _parser().parse_args(argv)
     comm = MPI.COMM_WORLD
-    logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False) else logging.WARNING,
+    # rejected steps are logged at INFO: shown by default, hidden by --quiet
+    quiet = getattr(args, "quiet", False) and not getattr(args, "verbose", False)
+    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO,
                         format="feseg: %(message)s")
     try:
         if args.cmd == "run":

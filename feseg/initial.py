@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from feseg import rheology
+from feseg import analytic, rheology
 from feseg.params import Config, ConfigError
 
 
@@ -91,7 +91,7 @@ def profile_composition(cfg: Config) -> np.ndarray:
 def steady_state(cfg: Config) -> tuple[float, float, float]:
     """(I_theta, phi_theta, a_theta) of uniform steady flow at the config's inclination."""
     rh = cfg.sections["rheology"]
-    I = rheology.steady_inertial_number(cfg.theta, rh["mu_s"], rh["mu_m"], rh["I0"],
+    I = analytic.steady_inertial_number(cfg.theta, rh["mu_s"], rh["mu_m"], rh["I0"],
                                         rh["anisotropy"], rh["a_constant"])
     phi = rheology.packing_fraction(I, rh["phi_max"], rh["beta"])
     a = rheology.anisotropy(I, rh["anisotropy"], rh["a_constant"])

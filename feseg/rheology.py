@@ -10,11 +10,9 @@ The functions accept UFL expressions or numpy arrays alike (only arithmetic and 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 import ufl
 
 
@@ -46,20 +44,6 @@ def anisotropy(I: Any, kind: str = "variable", a_constant: float = 0.35 / 3.0) -
     if kind == "off":
         return 0.0 * I
     raise ValueError(f"rheology.anisotropy must be variable, constant or off (got {kind!r})")
-
-
-def steady_inertial_number(
-    theta: float, mu_s: float, mu_m: float, I0: float, kind: str = "variable",
-    a_constant: float = 0.35 / 3.0,
-) -> float:
-    """I_theta solving mu(I) = tan(theta) / (1 - a(I) tan(theta)) (uniform steady chute flow)."""
-    t = math.tan(theta)
-
-    def g(I: float) -> float:
-        return friction_coefficient(I, mu_s, mu_m, I0) - t / (1.0 - anisotropy(I, kind,
-                                                                               a_constant) * t)
-
-    return float(scipy.optimize.brentq(g, 0.0, 50.0, xtol=1e-14))
 
 
 def smooth_max(x: Any, floor: float) -> Any:

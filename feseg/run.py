@@ -333,7 +333,7 @@ def simulate(
             h_pred = float(sum(wj * s[2] for wj, s in zip(pw, hist[:npred], strict=True)))
             if nu["layer_height"] == "dilatant" and len(hist) > 1:
                 model.set_height(hist[0][2])
-                phi_mean = model.scalars(pred)["phi_avg"]
+                phi_mean = model.mean_packing_fraction(pred)
                 h_pred = cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi_mean
             elif nu["layer_height"] == "fixed" or len(hist) == 1:
                 h_pred = hist[0][2]
