@@ -51,6 +51,7 @@ def test_steady_state_matches_bagnold(mono, theta_deg):
     assert prof["v_x"][-1] == pytest.approx(us, rel=2e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("degree", [1, 2])
 def test_bagnold_converges_under_refinement(mono, degree):
     """L2 error of v(y) against the closed form, cells 10..80.

@@ -30,6 +30,7 @@ def _feseg(*args):
     return [sys.executable, "-m", "feseg.cli", "run", *args, "--quiet"]
 
 
+@pytest.mark.slow
 @pytest.mark.serial
 def test_resume_after_kill_matches_uninterrupted(tmp_path):
     cfg = tmp_path / "c.toml"
