@@ -398,6 +398,18 @@ class _SteadySegregation:
         sol = scipy.optimize.root(residual, beta0, method="hybr", options={"xtol": 1e-14})
         res = residual(sol.x)
         if not np.all(np.isfinite(res)) or np.max(np.abs(res)) > 1e-11:
+            # strongly segregated N > 2 states: continuation from a weak density contrast
+            rho, beta = self.rho.copy(), beta0
+            try:
+                for s in np.linspace(0.05, 1.0, 20):
+                    self.rho = rho.min() + s * (rho - rho.min())
+                    sol = scipy.optimize.root(residual, beta, method="hybr",
+                                              options={"xtol": 1e-14})
+                    beta = sol.x
+            finally:
+                self.rho = rho
+            res = residual(sol.x)
+        if not np.all(np.isfinite(res)) or np.max(np.abs(res)) > 1e-11:
             raise RuntimeError(
                 f"steady_segregation: amplitude solve failed (residual {np.max(np.abs(res)):.3g},"
                 f" {sol.message})"

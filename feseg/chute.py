@@ -113,13 +113,24 @@ class ChuteModel:
         self.theta = cfg.theta
         self.tan = math.tan(self.theta)
         self.pressure_floor = segregation_pressure_floor(cfg)
+        # every parameter is a fem.Constant: one compiled form serves all parameter values
+        const = lambda v: fem.Constant(self.msh, PETSc.ScalarType(v))
+        rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
+        self.par = {
+            "sin": const(math.sin(self.theta)), "cos": const(math.cos(self.theta)),
+            "tan": const(self.tan), "c": const(sg["c"]), "b": const(sg["b"]),
+            "pressure_floor": const(self.pressure_floor),
+            **{k: const(rh[k]) for k in ("mu_s", "mu_m", "I0", "phi_max", "beta", "a_constant",
+                                         "shear_rate_eps", "pressure_min")},
+        }
+        self.mass_c = [const(m) for m in self.masses]
 
         cl = self.closures(self.w)
         cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
         tests = ufl.TestFunctions(self.W)
         dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
         a0, a1, a2 = self.alpha
-        g3 = (math.sin(self.theta), -math.cos(self.theta), 0.0)
+        g3 = (self.par["sin"], -self.par["cos"], 0.0)
         gravity_u = ufl.as_vector([g3[kinematics.AXES.index(a)] for a in VELOCITY_AXES])
         normal_up = ufl.as_vector([1.0])  # e_y in the mesh axes
         w_u = tests[0]
@@ -133,7 +144,7 @@ class ChuteModel:
                 # the mixture velocity (u_x,) has no component in the mesh plane (y)
                 F += species_residual(f_t, cl.f[i], w_f[i], cl.fluxes[i], None, dx)
         q = tests[-1]
-        weight = cl.rho_b * math.cos(self.theta)
+        weight = cl.rho_b * self.par["cos"]
         F += lithostatic_residual(cl.sigma, q, weight, normal_up, dx)
         self.F = F
 
@@ -174,8 +185,8 @@ class ChuteModel:
     # ------------------------------------------------------------------ closures
     def closures(self, w: fem.Function, light: bool = False) -> Closures:
         """Every derived field of the state ``w`` (see the module docstring)."""
-        cfg = self.cfg
-        rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
+        kind = self.cfg["rheology.anisotropy"]
+        k = self.par
         parts = ufl.split(w)
         u, sigma = parts[0], parts[-1]
         if self.N > 1:
@@ -187,23 +198,22 @@ class ChuteModel:
             return Closures(u, f, *([None] * 13))
         L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
         D = kinematics.strain_rate(L)
-        gdot = kinematics.shear_rate(D, rh["shear_rate_eps"])
-        rho_mix = segregation.mixture_density(f, self.masses)
+        gdot = kinematics.shear_rate(D, k["shear_rate_eps"])
+        rho_mix = segregation.mixture_density(f, self.mass_c)
         P = rheology.pressure_from_normal_stress(
-            sigma, gdot, rho_mix, self.tan, rh["anisotropy"], rh["a_constant"], rh["pressure_min"])
-        P_eff = rheology.smooth_max(P, rh["pressure_min"])
+            sigma, gdot, rho_mix, k["tan"], kind, k["a_constant"], k["pressure_min"])
+        P_eff = rheology.smooth_max(P, k["pressure_min"])
         I = rheology.inertial_number(gdot, P_eff, rho_mix)
-        mu = rheology.friction_coefficient(I, rh["mu_s"], rh["mu_m"], rh["I0"])
-        phi = rheology.packing_fraction(I, rh["phi_max"], rh["beta"])
-        a = rheology.anisotropy(I, rh["anisotropy"], rh["a_constant"])
+        mu = rheology.friction_coefficient(I, k["mu_s"], k["mu_m"], k["I0"])
+        phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
+        a = rheology.anisotropy(I, kind, k["a_constant"])
         tau = 2.0 * mu * P_eff / gdot * D
-        inv_eta = segregation.inverse_viscosity(gdot, mu, P_eff, self.pressure_floor)
+        inv_eta = segregation.inverse_viscosity(gdot, mu, P_eff, k["pressure_floor"])
         normal_up = ufl.as_vector([1.0])
-        Dif = segregation.diffusivity(gdot, sg["b"])
+        Dif = segregation.diffusivity(gdot, k["b"])
         fluxes = []
         for i in range(self.N - 1):
-            seg = segregation.segregation_flux(i, f, self.masses, inv_eta, math.cos(self.theta),
-                                               sg["c"])
+            seg = segregation.segregation_flux(i, f, self.mass_c, inv_eta, k["cos"], k["c"])
             fluxes.append(segregation.species_flux(seg, Dif, normal_up, ufl.grad(f[i])))
         return Closures(u, f, P, gdot, I, mu, phi, a, rho_mix, phi * rho_mix, tau, tau[0, 1],
                         sigma, inv_eta, fluxes)

@@ -111,10 +111,15 @@ def set_initial_state(model: ChuteModel, cfg: Config) -> float:
     return h
 
 
-def _density_inversion(y: np.ndarray, f: np.ndarray, masses: np.ndarray,
-                       rise: float = 2.0) -> tuple[float, float]:
-    """Largest increase of rho_mix over a height of at least ``rise`` d, relative to the
-    species density contrast; and where it ends."""
+def _density_inversion(y: np.ndarray, f: np.ndarray, masses: np.ndarray) -> tuple[float, float]:
+    """Largest increase of rho_mix over a rise of at least a quarter of the layer, relative to
+    the species density contrast; and where it ends.
+
+    A quarter of the layer, so that the thin heavy-rich band that segregation itself builds
+    under the light surface skin of a well-mixed start (1-3 d, ~10 % of the contrast) is not
+    mistaken for the layer-scale inversion of a light-near-base start.
+    """
+    rise = 0.25 * (y[-1] - y[0])
     m = masses @ f
     run_min = np.minimum.accumulate(m)
     below = np.searchsorted(y, y - rise, side="right") - 1

@@ -72,7 +72,7 @@ def species_flux(seg_flux: Any, D: Any, normal: Any, grad_f_i: Any) -> Any:
     return seg_flux * normal - D * grad_f_i
 
 
-def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: float = 0.0) -> Any:
+def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: Any = 0.0) -> Any:
     """1/eta = gdot / (mu P_s), P_s = (P^4 + P_floor^4)^(1/4): never divides by gdot -> 0.
 
     At the free surface P -> 0 and the intruder model behind v_i (a grain dragged through a
@@ -82,7 +82,7 @@ def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: float = 0.
     weight of the top cell, see :func:`feseg.chute.segregation_pressure_floor`) bounds 1/eta
     there and changes P_s by < 1.5 % where P > 2 P_floor.
     """
-    if floor > 0:
+    if not (isinstance(floor, (int, float)) and floor == 0):
         pressure = (pressure**4 + floor**4) ** 0.25
     return shear_rate / (mu * pressure)
 

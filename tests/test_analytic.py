@@ -389,3 +389,14 @@ def test_gray_chugunov_sine_coefficients_by_quadrature():
     np.testing.assert_allclose(
         analytic.gray_chugunov_transient(z, t, S, D, phi_init), ref, atol=1e-10
     )
+
+
+def test_strongly_segregated_ternary_and_quaternary_solve():
+    """N > 2 at c = 3 needs the continuation in the density contrast (no amplitude failure)."""
+    y = np.linspace(0.0, 25.0, 2001)
+    for ratios in ([1.0, 2.0, 3.0], [1.0, 2.0, 3.0, 4.0]):
+        n = len(ratios)
+        f = analytic.steady_segregation(y, 25.0, [1.0 / n] * n, ratios, 3.0, 0.041, 0.56,
+                                        math.radians(25.0))
+        np.testing.assert_allclose(np.trapezoid(f, y, axis=1) / 25.0, 1.0 / n, atol=1e-8)
+        assert np.all(np.diff(analytic.centre_of_mass(y, f)) < 0)  # ordered by density
