@@ -115,9 +115,10 @@ def _density_inversion(y: np.ndarray, f: np.ndarray, masses: np.ndarray) -> tupl
     """Largest increase of rho_mix over a rise of at least a quarter of the layer, relative to
     the species density contrast; and where it ends.
 
-    A quarter of the layer, so that the thin heavy-rich band that segregation itself builds
-    under the light surface skin of a well-mixed start (1-3 d, ~10 % of the contrast) is not
-    mistaken for the layer-scale inversion of a light-near-base start.
+    The warning needs more than a quarter of the contrast over a quarter of the layer, so that
+    the thin heavy-rich band that segregation itself builds under the light surface skin of a
+    well-mixed start (1-3 d, ~10 % of the contrast) is not mistaken for the layer-scale
+    inversion of a light-near-base start (100 %).
     """
     rise = 0.25 * (y[-1] - y[0])
     m = masses @ f
@@ -250,7 +251,7 @@ def simulate(
         if warned[0] or N < 2:
             return
         inv, ywhere = _density_inversion(prof_y, f, masses)
-        if inv > 0.1:
+        if inv > 0.25:
             warned[0] = True
             msg = (f"unstable stratification at t = {when:g}: the mixture density rises by "
                    f"{100 * inv:.0f}% of the species contrast with height (near y = {ywhere:.1f}). "
