@@ -173,7 +173,7 @@ class ChuteModel:
             "snes_divergence_tolerance": -1,
             "ksp_type": "preonly",
             "pc_type": "lu",
-            "pc_factor_mat_solver_type": _direct_solver(),
+            "pc_factor_mat_solver_type": _direct_solver(comm),
         }
         self.prefix = prefix
         self.problem = dolfinx.fem.petsc.NonlinearProblem(
@@ -336,8 +336,11 @@ def segregation_pressure_floor(cfg: Config) -> float:
     return math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho_max * dy_top
 
 
-def _direct_solver() -> str:
-    """MUMPS if PETSc has it, else SuperLU_dist, else PETSc's own LU."""
+def _direct_solver(comm: MPI.Comm) -> str:
+    """PETSc's own LU on one rank (3-4x faster than MUMPS for these small banded systems,
+    measured in benchmarks/profile_main.py); in parallel MUMPS, else SuperLU_dist."""
+    if comm.size == 1:
+        return "petsc"
     for pkg in ("mumps", "superlu_dist"):
         if PETSc.Sys().hasExternalPackage(pkg):
             return pkg

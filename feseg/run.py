@@ -393,6 +393,8 @@ def simulate(
             del hist[q_max + 1:]
             stats.solve_s = time.perf_counter() - tic - stats.output_s
             emit_until(t)
+            if not adaptive and dt < nu["dt"]:
+                dt = min(2.0 * dt, nu["dt"])  # a fixed-dt run returns to its dt after a retry
             if estimated:
                 # PI-flavoured: damp growth after a large estimate
                 dt = next_step(dt, max(err, 1e-10) ** 0.7 * max(err_prev, 1e-10) ** 0.3, q)

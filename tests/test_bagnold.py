@@ -78,7 +78,8 @@ def test_plug_acceleration(mono):
     """Away from the base the layer starts as a rigid plug: dv/dt = sin - mu_s cos (1 - a0 tan).
 
     The plug is rigid only as the shear-rate regularisation eps -> 0 (tau = mu P needs
-    gdot >> eps), so eps = 1e-6 here; with eps = 1e-4 the plug shears and lags by ~5 %.
+    gdot >> eps), so eps = 1e-6 here; with eps = 1e-4 the plug shears and its
+    surface runs ahead of the rigid-plug value by ~9 % at t = 1.
     """
     res = run(mono, rheology__shear_rate_eps=1e-6, numerics__t_end=1.0,
               numerics__adaptive=False, numerics__dt=0.01,
