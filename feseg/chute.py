@@ -292,12 +292,16 @@ class ChuteModel:
             out[f"mean_f_{name}"] = fint / length
         return out
 
-    def profiles(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
-        """Gathered, depth-sorted vertex values of every profile field (rank 0; else None)."""
+    def profiles(self, state: np.ndarray | None = None,
+                 fields: list[str] | None = None) -> dict[str, np.ndarray] | None:
+        """Gathered, depth-sorted vertex values of the profile fields (all, or ``fields``),
+        plus y; on rank 0 (None elsewhere). Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
         data = {}
         for n, e in self._exprs.items():
+            if fields is not None and n not in fields:
+                continue
             fn = self.out_funcs[n]
             fn.interpolate(e)
             data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)

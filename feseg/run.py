@@ -273,7 +273,7 @@ def simulate(
             rows.append(row)
             if csvw is not None:
                 csvw.write(row)
-            prof = model.profiles()
+            prof = model.profiles(fields=[f"f_{n}" for n in names])
             if rank0:
                 f = np.array([prof[f"f_{n}"] for n in names])
                 if store is not None:
