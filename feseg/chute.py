@@ -327,9 +327,11 @@ class ChuteModel:
 def segregation_pressure_floor(cfg: Config) -> float:
     """P_floor of :func:`feseg.segregation.inverse_viscosity`.
 
-    ``auto``: the weight of the top cell at the densest packing,
-    g cos(theta) phi_max max(rho_i) dy_top, a numerical regularisation that vanishes under
-    refinement (so the discrete steady state converges to the floor-free exact one).
+    ``auto``: the weight of the top two node intervals at the densest packing,
+    g cos(theta) phi_max max(rho_i) 2 dy_top / k (k the degree; for P2 one cell, for P1 two), a
+    numerical regularisation that vanishes under refinement (so the discrete steady state
+    converges to the floor-free exact one). One P1 cell is not enough: P1 on 400 cells then
+    dips to f = -1.25e-3 below the surface at t ~ 60 (docs/stability-1d.md).
     """
     value = cfg["segregation.pressure_floor"]
     if value != "auto":
@@ -337,7 +339,8 @@ def segregation_pressure_floor(cfg: Config) -> float:
     n, g = cfg["numerics.cells"], cfg["numerics.surface_grading"]
     dy_top = cfg["chute.h_min"] * ((1 - g) / n + g / n**2)
     rho_max = 6.0 / math.pi * float(max(cfg.masses))
-    return math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho_max * dy_top
+    k = cfg["numerics.degree"]
+    return math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho_max * 2.0 * dy_top / k
 
 
 def _direct_solver(comm: MPI.Comm) -> str:

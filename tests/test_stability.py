@@ -125,10 +125,6 @@ def test_shear_rate_regularisation_at_the_start_from_rest():
     assert not tight.completed and "SNES" in tight.error
 
 
-@pytest.mark.xfail(strict=True, reason="feseg limitation (docs/stability-1d.md, section 3): "
-                   "P1 on >= 400 cells undershoots to f_H = -1.25e-3 at the node below the "
-                   "surface at t ~ 60 despite the auto floor; dt/4 retries cannot help and the "
-                   "run stops. Remove the xfail once feseg handles it.")
 def test_p1_fine_grid_passes_the_surface_layer_formation():
     run = recorded_run({"numerics.cells": 400, "numerics.degree": 1, "numerics.t_end": 100.0,
                         "output.every": 50.0}, scalars=False, prefix="stab_p1_400_")
