@@ -231,9 +231,10 @@ def validate(raw: dict) -> Config:
     for key in ("density_ratios", "composition"):
         v = mix[key]
         if not isinstance(v, list) or len(v) != n or not all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v
         ):
-            raise ConfigError(f"mixture.{key}", f"must be a list of {n} numbers, one per name")
+            raise ConfigError(f"mixture.{key}",
+                              f"must be a list of {n} finite numbers, one per name (got {v!r})")
         mix[key] = [float(x) for x in v]
     if any(r <= 0 for r in mix["density_ratios"]):
         raise ConfigError("mixture.density_ratios", "must all be > 0 (allowed range (0, inf))")
@@ -261,6 +262,9 @@ def validate(raw: dict) -> Config:
     num("segregation.c", 0.0, open_lo=True)
     num("segregation.b", 0.0)
     if merged["segregation"]["pressure_floor"] != "auto":
+        if isinstance(merged["segregation"]["pressure_floor"], str):
+            raise ConfigError("segregation.pressure_floor",
+                              'must be "auto" or a number in [0.0, 10.0]')
         num("segregation.pressure_floor", 0.0, 10.0)
     rh = merged["rheology"]
     num("rheology.mu_s", 0.0, open_lo=True)
@@ -290,6 +294,10 @@ def validate(raw: dict) -> Config:
     num("numerics.bounds_tolerance", 0.0, 0.5)
     num("numerics.max_rejections", 1, 1000, integer=True)
     choice("numerics.layer_height")
+    if nu["dt_min"] >= nu["dt"]:
+        raise ConfigError("numerics.dt_min", f"must be below numerics.dt = {nu['dt']:g}")
+    if nu["dt_min"] > nu["dt_max"]:
+        raise ConfigError("numerics.dt_min", f"must not exceed numerics.dt_max = {nu['dt_max']:g}")
     num("numerics.surface_grading", 0.0, 0.9)
     num("numerics.snes_atol", 0.0)
     num("numerics.snes_rtol", 0.0, 1.0)
@@ -300,6 +308,10 @@ def validate(raw: dict) -> Config:
     num("output.xdmf_every", 0.0, open_lo=True)
     num("output.checkpoint_every", 0.0, open_lo=True)
     num("output.progress_every_s", 0.0)
+    for key in ("every", "xdmf_every"):
+        if nu["t_end"] / out[key] > 1e6:
+            raise ConfigError(f"output.{key}", f"gives more than 10^6 outputs to t_end = "
+                              f"{nu['t_end']:g}: use at least {nu['t_end'] / 1e6:.3g}")
     if not isinstance(out["profile_average"], bool):
         raise ConfigError("output.profile_average", "must be true or false")
     pt = out["profile_times"]
@@ -315,12 +327,12 @@ def validate(raw: dict) -> Config:
 
 
 def _check_steady_flow_exists(cfg: Config) -> None:
-    """Require mu_s < tan(theta)/(1 - a tan(theta)) < mu_m for some admissible a.
+    """Require mu_s < tan(theta)/(1 - a0 tan(theta)) < mu_m, a0 = a(I = 0).
 
-    A steady uniform flow needs mu(I) = tan(theta) / (1 - a(I) tan(theta)) to have a root; for
-    the variable a(I) the left end is checked at I = 0 and the right end at I -> infinity of mu
-    (where mu -> mu_m), which is what the bisection in :func:`feseg.rheology.steady_inertial_number`
-    needs.
+    This is the range the issue specifies. For the variable a(I) it is deliberately stricter
+    than root existence: a(I) = (0.35 - 0.27 I)/3 is a fit for I < 0.5, and steeper chutes
+    (whose roots have I > 1.3, beyond the fit and past the mu(I) well-posedness limit) are
+    refused rather than extrapolated.
     """
     rh = cfg.sections["rheology"]
     t = math.tan(cfg.theta)

@@ -38,7 +38,7 @@ import feseg
 from feseg import initial
 from feseg.chute import ChuteModel, reason_name
 from feseg.output import DiagnosticsCSV, ProfileStore
-from feseg.params import Config
+from feseg.params import Config, ConfigError
 from feseg.timestepping import bdf_weights, lagrange_weights, milne_factor, next_step
 
 log = logging.getLogger("feseg")
@@ -192,7 +192,7 @@ def simulate(
     resume_t = None
     if resume:
         if ck_path is None or not ck_path.exists():
-            raise SimulationError(f"--resume: no checkpoint found in {outdir}")
+            raise ConfigError("--resume", f"no checkpoint found in {outdir}")
         t, dt, hist, counters, ctrl = _read_checkpoint(ck_path, model, comm)
         for k, v in counters.items():
             setattr(stats, k, v)
@@ -242,7 +242,10 @@ def simulate(
         # a killed writer can leave fields.h5 unopenable: a resumed run starts a new series
         name = "fields.xdmf" if resume_t is None else f"fields_resumed_t{resume_t:g}.xdmf"
         xdmf = XDMFFile(comm, str(outdir / name), "w")
+        h_now = model.h
+        model.set_height(model.h_ref)  # frames live on the reference grid [0, h_min]
         xdmf.write_mesh(model.msh)
+        model.set_height(h_now)
     rows: list[dict] = []
     warned = [False]
     last = {"dt": dt}
@@ -356,11 +359,13 @@ def simulate(
             stats.linear_its += lits
             new = model.w.x.array.copy()
             why = None
-            if reason <= 0 or not np.all(np.isfinite(new)):
+            finite = comm.allreduce(bool(np.all(np.isfinite(new))), op=MPI.LAND)
+            if reason <= 0 or not finite:
                 why = f"SNES {reason_name(reason)} after {its} its"
             elif N > 1:
                 fv = model.species_values(new)
-                lo, hi = comm.allreduce(fv.min(), op=MPI.MIN), comm.allreduce(fv.max(), op=MPI.MAX)
+                lo = comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
+                hi = comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
                 if lo < -tol_b or hi > 1 + tol_b:
                     why = f"f outside [0, 1] (min {lo:.3g}, max {hi:.3g})"
             err, estimated = 0.0, False
@@ -376,14 +381,13 @@ def simulate(
                 stats.rejections.append((t, dt, why))
                 log.info("step rejected at t = %.6g, dt = %.3g: %s", t, dt, why)
                 model.set_height(hist[0][2])
-                if consecutive >= nu["max_rejections"] or dt < nu["dt_min"]:
+                dt_next = next_step(dt, err, q) if why.startswith("error") else dt / 4.0
+                if consecutive >= nu["max_rejections"] or dt_next < nu["dt_min"]:
                     raise SimulationError(
                         f"step failed {consecutive} times in a row at t = {t:.6g} "
-                        f"(last dt = {dt:.3g}): {why}")
-                if why.startswith("error"):
-                    dt = next_step(dt, err, q)
-                else:
-                    dt = dt / 4.0
+                        f"(last dt = {dt:.3g}, next would be {dt_next:.3g}; "
+                        f"numerics.dt_min = {nu['dt_min']:.3g}): {why}")
+                dt = dt_next
                 continue
             consecutive = 0
             stats.steps += 1
@@ -407,7 +411,8 @@ def simulate(
                     store.flush()
                 _write_checkpoint(ck_path, model, comm, t, dt, hist, stats, avg_acc,
                                   {"err_prev": err_prev, "last_dt": last["dt"]})
-                next_ck += out["checkpoint_every"]
+                ce = out["checkpoint_every"]
+                next_ck = (math.floor(t / ce + 1e-9) + 1) * ce
             if stop_after_steps is not None and stats.steps >= stop_after_steps:
                 break
     finally:
@@ -451,6 +456,19 @@ def _owned(model: ChuteModel) -> int:
     return im.size_local * model.W.dofmap.index_map_bs
 
 
+def _layout(model: ChuteModel, comm: MPI.Comm) -> dict:
+    """What a checkpoint's state arrays depend on (keys are config keys with . -> __)."""
+    cfg = model.cfg
+    return {
+        "numerics__cells": cfg["numerics.cells"], "numerics__degree": cfg["numerics.degree"],
+        "numerics__surface_grading": cfg["numerics.surface_grading"],
+        "mixture__names": ",".join(cfg.names),
+        "mixture__density_ratios": np.asarray(cfg["mixture.density_ratios"], dtype=float),
+        "chute__h_min": cfg["chute.h_min"],
+        "dofs": comm.allreduce(_owned(model), op=MPI.SUM),
+    }
+
+
 def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, dt: float,
                       hist: list, stats: RunStats, avg_acc: dict, ctrl: dict) -> None:
     """State history (gathered in rank order), controller and counters; atomic replace."""
@@ -459,6 +477,7 @@ def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, d
     if comm.rank == 0:
         tmp = path.with_suffix(".tmp")
         with h5py.File(tmp, "w") as fh:
+            fh.attrs.update(**_layout(model, comm))
             fh.attrs.update(t=t, dt=dt, ranks=comm.size, steps=stats.steps,
                             newton_its=stats.newton_its, linear_its=stats.linear_its,
                             rejected=stats.rejected, **{f"ctrl_{k}": v for k, v in ctrl.items()})
@@ -481,9 +500,18 @@ def _read_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm):
     offset = comm.exscan(n) or 0
     with h5py.File(path, "r") as fh:
         if int(fh.attrs["ranks"]) != comm.size:
-            raise SimulationError(
-                f"checkpoint {path} was written by {fh.attrs['ranks']} ranks; resume with the "
-                f"same number (this run has {comm.size})")
+            raise ConfigError(
+                "--resume", f"checkpoint {path} was written by {fh.attrs['ranks']} ranks; resume "
+                f"with the same number (this run has {comm.size})")
+        for key, value in _layout(model, comm).items():
+            stored = fh.attrs.get(key)
+            same = stored is not None and (
+                np.array_equal(np.asarray(stored), np.asarray(value)) if not isinstance(value, str)
+                else str(stored) == value)
+            if not same:
+                raise ConfigError(
+                    key.replace("__", "."), f"differs from the checkpoint {path} ({stored!r} "
+                    f"there, {value!r} here); --resume needs the original run's configuration")
         t, dt = float(fh.attrs["t"]), float(fh.attrs["dt"])
         counters = {k: int(fh.attrs[k]) for k in ("steps", "newton_its", "linear_its",
                                                    "rejected")}

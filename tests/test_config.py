@@ -36,6 +36,11 @@ def test_five_line_config_uses_the_paper_defaults(tmp_path):
     ("numerics.integrator=rk4", "numerics.integrator"),
     ("rheology.anisotropy=sometimes", "rheology.anisotropy"),
     ("chute.length=3", "chute.length"),
+    ("mixture.composition=[nan, nan]", "mixture.composition"),
+    ("mixture.density_ratios=[1.0, inf]", "mixture.density_ratios"),
+    ("numerics.dt_min=1.0", "numerics.dt_min"),
+    ("output.every=1e-7", "output.every"),
+    ("segregation.pressure_floor=none", "segregation.pressure_floor"),
 ])
 def test_bad_input_names_the_key(tmp_path, override, key):
     p = tmp_path / "c.toml"

@@ -59,3 +59,21 @@ def test_resume_after_kill_matches_uninterrupted(tmp_path):
         np.testing.assert_allclose(bt[key][keep], a[key][np.isin(a["t"], bt["t"][keep])],
                                    rtol=1e-10, err_msg=key)
     assert a["t"][-1] == b["t"][-1] == 3000.0
+
+
+def test_resume_refuses_another_layout_or_no_checkpoint(tmp_path):
+    """A checkpoint only fits the run that wrote it; the error names the differing key."""
+    from feseg.cli import main
+    from feseg.params import ConfigError, load_config
+    from feseg.run import simulate
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CONFIG)
+    out = tmp_path / "o"
+    assert main(["run", str(cfg), "--out", str(out), "--resume", "--quiet"]) == 2
+    simulate(load_config(cfg, ["numerics.t_end=600"]), out, progress=False,
+             prefix="resume_layout_")
+    with pytest.raises(ConfigError) as e:
+        simulate(load_config(cfg, ["numerics.cells=41"]), out, progress=False, resume=True,
+                 prefix="resume_layout2_")
+    assert e.value.key == "numerics.cells"
