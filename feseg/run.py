@@ -473,11 +473,12 @@ def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, d
                       hist: list, stats: RunStats, avg_acc: dict, ctrl: dict) -> None:
     """State history (gathered in rank order), controller and counters; atomic replace."""
     n = _owned(model)
+    layout = _layout(model, comm)  # collective: before the rank-0 branch
     gathered = [comm.gather(s[1][:n].copy(), root=0) for s in hist]
     if comm.rank == 0:
         tmp = path.with_suffix(".tmp")
         with h5py.File(tmp, "w") as fh:
-            fh.attrs.update(**_layout(model, comm))
+            fh.attrs.update(**layout)
             fh.attrs.update(t=t, dt=dt, ranks=comm.size, steps=stats.steps,
                             newton_its=stats.newton_its, linear_its=stats.linear_its,
                             rejected=stats.rejected, **{f"ctrl_{k}": v for k, v in ctrl.items()})
