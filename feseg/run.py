@@ -277,15 +277,21 @@ def simulate(
             if csvw is not None:
                 csvw.write(row)
             prof = model.profiles(fields=[f"f_{n}" for n in names])
-            if rank0:
+
+            def spacetime() -> None:
                 f = np.array([prof[f"f_{n}"] for n in names])
                 if store is not None:
                     store.append_spacetime(tk, hk, f)
                 check_stratification(prof["y"], f, tk)
+
+            _on_root(comm, spacetime)
             warned[0] = comm.bcast(warned[0], root=0)
         elif kind in ("raw", "avg"):
             prof = model.profiles()
-            if rank0 and store is not None:
+
+            def profile() -> None:
+                if store is None:
+                    return
                 if kind == "raw":
                     store.write_profile("raw", tk, prof)
                 else:
@@ -297,6 +303,8 @@ def simulate(
                         store.write_profile("avg", prof_times[k],
                                             {key: v / n for key, v in acc.items()}, n)
                         del avg_acc[k]
+
+            _on_root(comm, profile)
         elif kind == "xdmf" and xdmf is not None:
             for name, fn in model.out_funcs.items():
                 fn.interpolate(model._exprs[name])
@@ -456,6 +464,20 @@ def _owned(model: ChuteModel) -> int:
     return im.size_local * model.W.dofmap.index_map_bs
 
 
+def _on_root(comm: MPI.Comm, fn) -> None:
+    """Run ``fn()`` (file output) on rank 0 and raise its error on every rank, so that a failed
+    write (disk full, permissions) stops the run everywhere instead of leaving ranks waiting."""
+    err = None
+    if comm.rank == 0:
+        try:
+            fn()
+        except Exception as e:  # re-raised on all ranks below
+            err = f"{type(e).__name__}: {e}"
+    err = comm.bcast(err, root=0)
+    if err is not None:
+        raise SimulationError(f"writing output failed on rank 0: {err}")
+
+
 def _layout(model: ChuteModel, comm: MPI.Comm) -> dict:
     """What a checkpoint's state arrays depend on (keys are config keys with . -> __)."""
     cfg = model.cfg
@@ -475,7 +497,8 @@ def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, d
     n = _owned(model)
     layout = _layout(model, comm)  # collective: before the rank-0 branch
     gathered = [comm.gather(s[1][:n].copy(), root=0) for s in hist]
-    if comm.rank == 0:
+
+    def write() -> None:
         tmp = path.with_suffix(".tmp")
         with h5py.File(tmp, "w") as fh:
             fh.attrs.update(**layout)
@@ -493,7 +516,8 @@ def _write_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm, t: float, d
                 for key, v in data.items():
                     gk.create_dataset(key, data=v)
         os.replace(tmp, path)
-    comm.Barrier()
+
+    _on_root(comm, write)
 
 
 def _read_checkpoint(path: Path, model: ChuteModel, comm: MPI.Comm):
