@@ -319,9 +319,6 @@ class ChuteModel:
         fu = arr[self.idx_f].reshape(-1, self.N - 1)
         return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
 
-    def velocity_values(self, arr: np.ndarray) -> np.ndarray:
-        """Nodal values of v_x."""
-        return arr[self.idx_u]
 
 
 def segregation_pressure_floor(cfg: Config) -> float:

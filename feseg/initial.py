@@ -82,12 +82,6 @@ def concentrations(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
     return f / f.sum(axis=0)
 
 
-def profile_composition(cfg: Config) -> np.ndarray:
-    """Depth-mean composition implied by the initial profile (used to check conservation)."""
-    y = np.linspace(0.0, 1.0, 2001)
-    return np.trapezoid(concentrations(cfg, y, 1.0), y, axis=1)
-
-
 def steady_state(cfg: Config) -> tuple[float, float, float]:
     """(I_theta, phi_theta, a_theta) of uniform steady flow at the config's inclination."""
     rh = cfg.sections["rheology"]

@@ -39,13 +39,6 @@ def mixture_density(f: Sequence[Any], masses: Sequence[float], d: float = 1.0) -
     return mixture_mass(f, masses) * 6.0 / (math.pi * d**3)
 
 
-def segregation_speed(
-    m_i: float, m_mix: Any, inv_viscosity: Any, g_normal: float, c: float, d: float = 1.0
-) -> Any:
-    """Signed speed along e_n: v_i = -(g cos(theta) / (c pi eta d)) (m_i - m_mix)."""
-    return -g_normal * inv_viscosity * (m_i - m_mix) / (c * math.pi * d)
-
-
 def positive_part(f: Any, delta: float = 1e-9) -> Any:
     """Smooth max(f, 0): (f + sqrt(f^2 + delta^2)) / 2."""
     return 0.5 * (f + ufl.sqrt(f * f + delta * delta))
@@ -94,6 +87,5 @@ __all__ = [
     "mixture_mass",
     "positive_part",
     "segregation_flux",
-    "segregation_speed",
     "species_flux",
 ]
