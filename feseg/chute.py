@@ -311,6 +311,36 @@ class ChuteModel:
         res["y"] = self.xi * self.h
         return res
 
+    # ------------------------------------------------------------------ stepper interface
+    def implied_height(self, state: np.ndarray) -> float:
+        """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
+        phi = self.mean_packing_fraction(state)
+        return self.cfg["chute.h_min"] * self.cfg["rheology.phi_max"] / phi
+
+    def is_finite(self, state: np.ndarray) -> bool:
+        """Every dof finite on every rank (collective)."""
+        return self.comm.allreduce(bool(np.all(np.isfinite(state))), op=MPI.LAND)
+
+    def bounds(self, state: np.ndarray) -> tuple[float, float] | None:
+        """(min, max) over all ranks of every f_i (f_N = 1 - sum included); None for N = 1."""
+        if self.N == 1:
+            return None
+        fv = self.species_values(state)
+        lo = self.comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
+        hi = self.comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
+        return float(lo), float(hi)
+
+    def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
+        """max(|e_v|_inf / (v_rtol max(|v|_inf, 1e-2)), |e_f|_inf / f_atol) over all ranks."""
+        nu = self.cfg.sections["numerics"]
+        ev = np.abs(e[self.idx_u]).max(initial=0.0)
+        vmax = np.abs(new[self.idx_u]).max(initial=0.0)
+        ef = np.abs(e[self.idx_f]).max(initial=0.0) if self.idx_f is not None else 0.0
+        loc, glob = np.array([ev, vmax, ef], dtype=float), np.empty(3)
+        self.comm.Allreduce(loc, glob, op=MPI.MAX)
+        ev, vmax, ef = glob
+        return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
+
     # ------------------------------------------------------------------ state access
     def species_values(self, arr: np.ndarray) -> np.ndarray:
         """Nodal values of all N species, shape (n_nodes, N), from a state array."""

@@ -19,6 +19,7 @@ from feseg.params import ConfigError, load_config
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="feseg", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"feseg {_version()}")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a chute case from a TOML config")
     r.add_argument("config", type=Path)
@@ -33,6 +34,25 @@ def _parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="make PNG figures from a run folder")
     pl.add_argument("outdir", type=Path)
     return p
+
+
+def _version() -> str:
+    """feseg's version with DOLFINx's (read without importing dolfinx)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        dolfinx_v = version("dolfinx-solver-real")
+    except PackageNotFoundError:
+        dolfinx_v = "?"
+    try:
+        return f"{version('feseg')} (dolfinx-solver-real {dolfinx_v})"
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line 'feseg: warning: ...' (rank 0 issues them)."""
+    print(f"feseg: warning: {message}", file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,14 +76,21 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args: argparse.Namespace, comm: MPI.Comm) -> int:
     import warnings
 
-    from feseg.run import SimulationError, UnstableStratificationWarning, simulate
+    from feseg.run import Interrupted, OutputError, SimulationError, simulate
 
-    # the run logs this warning itself (once, on rank 0); don't print it twice
-    warnings.simplefilter("ignore", UnstableStratificationWarning)
+    warnings.showwarning = _show_warning
     cfg = load_config(args.config, args.overrides)
     out = args.out or Path("out") / args.config.stem
     try:
         res = simulate(cfg, out, comm=comm, resume=args.resume, progress=not args.quiet)
+    except Interrupted as e:
+        if comm.rank == 0:
+            print(f"feseg: {e}\nfeseg: outputs written so far are in {out}", file=sys.stderr)
+        return 130
+    except OutputError as e:
+        if comm.rank == 0:
+            print(f"feseg: output error: {e}", file=sys.stderr)
+        return 2
     except SimulationError as e:
         if comm.rank == 0:
             print(f"feseg: numerical failure: {e}\nfeseg: outputs written so far are in {out}",
@@ -86,8 +113,11 @@ def _run(args: argparse.Namespace, comm: MPI.Comm) -> int:
 def _plot(outdir: Path) -> int:
     if MPI.COMM_WORLD.rank != 0:
         return 0
+    if not outdir.is_dir():
+        raise ConfigError("outdir", f"no such folder: {outdir}")
     if not (outdir / "diagnostics.csv").exists():
-        raise ConfigError("outdir", f"{outdir} holds no diagnostics.csv (is it a feseg run?)")
+        raise ConfigError("outdir", f"{outdir} holds no diagnostics.csv (is it a feseg run "
+                          "folder? `feseg run CONFIG --out DIR` makes one)")
     from feseg.plotting import plot_run
 
     for p in plot_run(outdir):

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from feseg import analytic, rheology
+from feseg.params import INITIAL_KINDS as KINDS  # noqa: F401  (re-exported)
 from feseg.params import Config, ConfigError
 
 
@@ -61,6 +62,16 @@ def read_profile(path: str | Path, n_species: int) -> tuple[np.ndarray, np.ndarr
         raise ConfigError("mixture.initial",
                           f"profile {path}: each f_i must lie in [0, 1] and sum to 1 per row")
     return y, f
+
+
+def profile_inventory(path: str | Path, n_species: int) -> np.ndarray:
+    """Depth-mean f_i of a CSV profile (its inventory at uniform phi), by the trapezoid rule
+    over y / y_max in [0, 1] (the profile is rescaled so that its largest y is the surface)."""
+    y, f = read_profile(path, n_species)
+    s = np.concatenate([[0.0], y / y.max()])
+    f = np.concatenate([f[:, :1], f], axis=1)  # f(0) = the first row's value
+    f = f / f.sum(axis=0)
+    return np.trapezoid(f, s, axis=1)
 
 
 def concentrations(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:

@@ -28,6 +28,9 @@ class ConfigError(ValueError):
         self.key = key
 
 
+#: how far mixture.composition may miss a sum of 1 (it is then rescaled to sum exactly 1)
+COMPOSITION_TOL = 1.0e-4
+
 REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
@@ -52,6 +55,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "numerics": {
         "cells": 100,
         "degree": 2,
+        "t_start": 0.0,
         "t_end": 6000.0,
         "integrator": "bdf2",
         "adaptive": True,
@@ -63,6 +67,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "bounds_tolerance": 1.0e-3,
         "max_rejections": 12,
         "layer_height": "dilatant",
+        "h_rtol": 1.0e-6,
         "surface_grading": 0.0,
         "snes_atol": 1.0e-10,
         "snes_rtol": 1.0e-9,
@@ -167,8 +172,13 @@ def load_config(
             raw = tomllib.loads(path.read_text())
         except FileNotFoundError as e:
             raise ConfigError("config", f"file not found: {path}") from e
+        except IsADirectoryError as e:
+            raise ConfigError("config", f"{path} is a folder, not a TOML file") from e
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError("config", f"cannot read {path}: {e}") from e
         except tomllib.TOMLDecodeError as e:
             raise ConfigError("config", f"{path} is not valid TOML: {e}") from e
+        _resolve_profile_path(raw, path.parent)
     if isinstance(overrides, dict):
         items = list(overrides.items())
     else:
@@ -177,6 +187,13 @@ def load_config(
         sec, _, k = key.partition(".")
         raw.setdefault(sec, {})[k] = value
     return validate(raw)
+
+
+def _resolve_profile_path(raw: dict, folder: Path) -> None:
+    """A relative CSV path in ``mixture.initial`` is relative to the config file's folder."""
+    init = raw.get("mixture", {}).get("initial") if isinstance(raw.get("mixture"), dict) else None
+    if isinstance(init, str) and init not in INITIAL_KINDS and not Path(init).is_absolute():
+        raw["mixture"]["initial"] = str((folder / init).resolve())
 
 
 def validate(raw: dict) -> Config:
@@ -239,10 +256,14 @@ def validate(raw: dict) -> Config:
     if any(r <= 0 for r in mix["density_ratios"]):
         raise ConfigError("mixture.density_ratios", "must all be > 0 (allowed range (0, inf))")
     comp = mix["composition"]
-    if any(x < 0 or x > 1 for x in comp):
-        raise ConfigError("mixture.composition", f"each value must lie in [0, 1] (got {comp})")
-    if abs(sum(comp) - 1.0) > 1e-6:
-        raise ConfigError("mixture.composition", f"must sum to 1 (got {sum(comp):.8g})")
+    if any(x <= 0 or x > 1 for x in comp):
+        raise ConfigError("mixture.composition",
+                          f"each value must lie in (0, 1] (got {comp}); a species with no "
+                          "grains has no centre of mass: leave it out of mixture.names")
+    if abs(sum(comp) - 1.0) > COMPOSITION_TOL:
+        raise ConfigError("mixture.composition",
+                          f"must sum to 1 within {COMPOSITION_TOL:g} (got {sum(comp):.8g})")
+    mix["composition"] = [x / sum(comp) for x in comp]  # exact sum 1
     init = mix["initial"]
     if not isinstance(init, str):
         raise ConfigError("mixture.initial", "must be a string")
@@ -252,8 +273,10 @@ def validate(raw: dict) -> Config:
             raise ConfigError(
                 "mixture.initial",
                 f"must be one of {', '.join(INITIAL_KINDS)} or a readable CSV file "
-                f"(y,f_1..f_N); {init!r} is neither",
+                f"(y,f_1..f_N; a relative path is relative to the config file's folder); "
+                f"{init!r} is neither",
             )
+        mix["initial"] = str(p.resolve())
     num("mixture.interface_width", 0.0)
     choice("mixture.initial_velocity")
 
@@ -282,7 +305,10 @@ def validate(raw: dict) -> Config:
     nu = merged["numerics"]
     num("numerics.cells", 2, 10**7, integer=True)
     num("numerics.degree", 1, 3, integer=True)
+    num("numerics.t_start", 0.0)
     num("numerics.t_end", 0.0, open_lo=True)
+    if nu["t_start"] >= nu["t_end"]:
+        raise ConfigError("numerics.t_start", f"must be below numerics.t_end = {nu['t_end']:g}")
     choice("numerics.integrator")
     if not isinstance(nu["adaptive"], bool):
         raise ConfigError("numerics.adaptive", "must be true or false")
@@ -294,6 +320,7 @@ def validate(raw: dict) -> Config:
     num("numerics.bounds_tolerance", 0.0, 0.5)
     num("numerics.max_rejections", 1, 1000, integer=True)
     choice("numerics.layer_height")
+    num("numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
     if nu["dt_min"] >= nu["dt"]:
         raise ConfigError("numerics.dt_min", f"must be below numerics.dt = {nu['dt']:g}")
     if nu["dt_min"] > nu["dt_max"]:
@@ -315,10 +342,11 @@ def validate(raw: dict) -> Config:
     if not isinstance(out["profile_average"], bool):
         raise ConfigError("output.profile_average", "must be true or false")
     pt = out["profile_times"]
-    if not isinstance(pt, list) or not all(isinstance(x, (int, float)) for x in pt):
-        raise ConfigError("output.profile_times", "must be a list of times")
-    if any(x < 0 for x in pt):
-        raise ConfigError("output.profile_times", "times must be >= 0")
+    if not isinstance(pt, list) or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in pt):
+        raise ConfigError("output.profile_times", f"must be a list of times (got {pt!r})")
+    if any(not math.isfinite(x) or x < 0 for x in pt):
+        raise ConfigError("output.profile_times", f"times must be finite and >= 0 (got {pt!r})")
     out["profile_times"] = sorted(float(x) for x in pt)
 
     cfg = Config(merged)

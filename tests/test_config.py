@@ -41,6 +41,12 @@ def test_five_line_config_uses_the_paper_defaults(tmp_path):
     ("numerics.dt_min=1.0", "numerics.dt_min"),
     ("output.every=1e-7", "output.every"),
     ("segregation.pressure_floor=none", "segregation.pressure_floor"),
+    ("output.profile_times=[nan]", "output.profile_times"),
+    ("output.profile_times=[100.0, inf]", "output.profile_times"),
+    ("mixture.composition=[1.0, 0.0]", "mixture.composition"),
+    ("numerics.t_start=6000.0", "numerics.t_start"),
+    ("numerics.t_start=-1.0", "numerics.t_start"),
+    ("numerics.h_rtol=0.1", "numerics.h_rtol"),
 ])
 def test_bad_input_names_the_key(tmp_path, override, key):
     p = tmp_path / "c.toml"
@@ -79,3 +85,59 @@ def test_override_parsing():
     assert parse_override("numerics.cells=50") == ("numerics.cells", 50)
     assert parse_override("mixture.initial=heavy-near-base") == ("mixture.initial",
                                                                  "heavy-near-base")
+
+
+def test_composition_tolerance_is_stated_and_thirds_are_accepted(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE.replace('"heavy"]', '"medium", "heavy"]').replace(
+        "[1.0, 2.0]", "[1.0, 2.0, 3.0]").replace("[0.5, 0.5]", "[0.333333, 0.333333, 0.333333]"))
+    cfg = load_config(p)
+    assert sum(cfg["mixture.composition"]) == pytest.approx(1.0, abs=1e-15)
+    with pytest.raises(ConfigError, match=r"must sum to 1 within 0.0001 \(got 0.99\)"):
+        load_config(p, ["mixture.composition=[0.33, 0.33, 0.33]"])
+
+
+def test_profile_path_is_relative_to_the_config_folder(tmp_path, monkeypatch):
+    folder = tmp_path / "case"
+    folder.mkdir()
+    (folder / "start.csv").write_text("y,f_light,f_heavy\n0,0.5,0.5\n24,0.5,0.5\n")
+    p = folder / "c.toml"
+    p.write_text(BASE + 'initial = "start.csv"\n')
+    monkeypatch.chdir(tmp_path)  # not the config's folder
+    cfg = load_config(p)
+    assert cfg["mixture.initial"] == str((folder / "start.csv").resolve())
+
+
+def test_profile_inventory_differing_from_composition_warns(tmp_path):
+    from feseg.run import InventoryWarning, simulate
+
+    csv = tmp_path / "start.csv"
+    csv.write_text("y,f_light,f_heavy\n0,0.3,0.7\n24,0.3,0.7\n")
+    p = tmp_path / "c.toml"
+    p.write_text(BASE + f'initial = "{csv}"\n')
+    with pytest.warns(InventoryWarning, match=r"inventory \[0.3, 0.7\] differs"):
+        simulate(load_config(p, ["numerics.t_end=1.0", "numerics.cells=10"]), None,
+                 progress=False, prefix="inventory_")
+
+
+@pytest.mark.parametrize("args,text", [
+    (["run", "{tmp}"], "is a folder, not a TOML file"),
+    (["run", "{cfg}", "--out", "{cfg}"], "--out: cannot write to"),
+    (["run", "{cfg}", "--out", "/proc/nope/out"], "--out: cannot write to"),
+    (["plot", "{tmp}/missing"], "no such folder"),
+])
+def test_cli_user_errors_are_one_line(tmp_path, args, text):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE + "[numerics]\nt_end = 1.0\ncells = 10\n")
+    argv = [a.format(tmp=tmp_path, cfg=p) for a in args]
+    r = subprocess.run([sys.executable, "-m", "feseg.cli", *argv, "--quiet"][: None if
+                       argv[0] == "run" else -1], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert text in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_version():
+    r = subprocess.run([sys.executable, "-m", "feseg.cli", "--version"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and r.stdout.startswith("feseg 0.")

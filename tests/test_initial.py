@@ -46,7 +46,10 @@ def test_light_near_base_warns_once_and_mixed_does_not(binary):
         warnings.simplefilter("always")
         run(binary, mixture__initial="light-near-base", numerics__t_end=50.0, prefix="lnb_")
     hits = [w for w in rec if issubclass(w.category, UnstableStratificationWarning)]
-    assert len(hits) == 1 and "2D" in str(hits[0].message)
+    assert len(hits) == 1 and "(y-z) plane" in str(hits[0].message)
+    # the interface of the 50/50 layers is at y = 12, and the warning says so
+    where = float(str(hits[0].message).split("steepest near y = ")[1].split(")")[0])
+    assert where == pytest.approx(12.0, abs=0.5)
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
         run(binary, numerics__t_end=3000.0, output__xdmf_every=1e4, prefix="mixed_nowarn_")

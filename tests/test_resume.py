@@ -6,6 +6,8 @@ import subprocess
 import sys
 import time
 
+from mpi4py import MPI
+
 import numpy as np
 import pytest
 
@@ -77,3 +79,95 @@ def test_resume_refuses_another_layout_or_no_checkpoint(tmp_path):
         simulate(load_config(cfg, ["numerics.cells=41"]), out, progress=False, resume=True,
                  prefix="resume_layout2_")
     assert e.value.key == "numerics.cells"
+
+
+def test_resume_refuses_other_physics_and_allows_a_longer_run(tmp_path):
+    """Only numerics.t_end and output.* may change on --resume; the message names the key and
+    shows both values as plain numbers."""
+    from feseg.params import ConfigError, load_config
+    from feseg.run import simulate
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CONFIG)
+    out = tmp_path / "o"
+    simulate(load_config(cfg, ["numerics.t_end=600"]), out, progress=False, prefix="rp_")
+    for over, key in (("chute.theta_deg=29", "chute.theta_deg"),
+                      ("segregation.c=2.5", "segregation.c"),
+                      ("numerics.v_rtol=0.01", "numerics.v_rtol")):
+        with pytest.raises(ConfigError) as e:
+            simulate(load_config(cfg, ["numerics.t_end=800", over]), out, progress=False,
+                     resume=True, prefix="rp2_")
+        assert e.value.key == key
+        assert "np." not in str(e.value)
+    with pytest.raises(ConfigError, match=r"numerics.cells: is 41.0 here but 40.0"):
+        simulate(load_config(cfg, ["numerics.cells=41"]), out, progress=False, resume=True,
+                 prefix="rp3_")
+    res = simulate(load_config(cfg, ["numerics.t_end=800", "output.every=50"]), out,
+                   progress=False, resume=True, prefix="rp4_")
+    assert res.t == 800.0
+    assert "t_end = 800.0" in (out / "config.toml").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.serial
+def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
+    """SIGINT: one message, exit 130, no traceback, a checkpoint at the current t (before the
+    first scheduled one), and --resume ends on the uninterrupted diagnostics."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CONFIG.replace("checkpoint_every = 200.0", "checkpoint_every = 2500.0"))
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    subprocess.run(_feseg(str(cfg), "--out", str(full)), check=True)
+    p = subprocess.Popen(_feseg(str(cfg), "--out", str(cut), "--set", "output.every=0.5"),
+                         stderr=subprocess.PIPE, text=True)
+    csv = cut / "diagnostics.csv"
+    t0 = time.time()
+    while (not csv.exists() or csv.stat().st_size < 20000) and time.time() - t0 < 120:
+        time.sleep(0.05)
+    assert p.poll() is None, "run finished before it could be interrupted"
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted at t =" in err and "Traceback" not in err and "PETSc" not in err
+    assert (cut / "checkpoint.h5").exists()
+    r = subprocess.run(_feseg(str(cfg), "--out", str(cut), "--resume"))
+    assert r.returncode == 0
+    a, b = read_csv(full / "diagnostics.csv"), read_csv(cut / "diagnostics.csv")
+    for key in ("h", "v_avg", "ycom_light", "ycom_heavy"):
+        np.testing.assert_allclose(b[key][-1], a[key][-1], rtol=1e-9, err_msg=key)
+
+
+def _partition_case():
+    return {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                        "composition": [0.5, 0.5], "initial": "heavy-near-base"},
+            "numerics": {"t_end": 300.0, "cells": 30},
+            "output": {"every": 50.0, "checkpoint_every": 100.0, "profile_times": [250.0],
+                       "progress_every_s": 0.0, "xdmf_every": 1e4}}
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="needs 2 ranks to change the partition")
+@pytest.mark.parametrize("first", ["serial", "parallel"])
+def test_resume_on_another_number_of_ranks(outdir, first):
+    """A checkpoint written on 1 rank resumes on 2, and one written on 2 resumes on 1; both end
+    on the uninterrupted serial run (the checkpoint is stored by original cell, not by rank)."""
+    from feseg.params import load_config
+    from feseg.run import simulate
+
+    world, rank0 = MPI.COMM_WORLD, MPI.COMM_WORLD.rank == 0
+    cfg = load_config(_partition_case())
+    ref = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False,
+                   prefix=f"part_ref_{first}_").rows[-1] if rank0 else None
+    comm_a, comm_b = (MPI.COMM_SELF, world) if first == "serial" else (world, MPI.COMM_SELF)
+    out = outdir / first
+    if comm_a is world or rank0:
+        simulate(cfg, out, comm=comm_a, progress=False, stop_after_steps=46,
+                 prefix=f"part_a_{first}_")
+    world.Barrier()
+    if comm_b is world or rank0:
+        res = simulate(cfg, out, comm=comm_b, progress=False, resume=True,
+                       prefix=f"part_b_{first}_")
+        if rank0:
+            got = res.rows[-1]
+            for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "steps"):
+                assert got[key] == pytest.approx(ref[key], rel=1e-9), key
+    world.Barrier()

@@ -17,3 +17,28 @@ def test_root_write_failure_raises_on_every_rank():
     done = []
     _on_root(MPI.COMM_WORLD, lambda: done.append(1))
     assert done == ([1] if MPI.COMM_WORLD.rank == 0 else [])
+
+
+@pytest.mark.mpi
+def test_setup_write_failure_is_one_error_on_every_rank(outdir, binary, capfd):
+    """OUT/diagnostics.csv is a folder: every rank stops with the same OutputError at set-up
+    (no MPI abort, no traceback from the CLI, exit status 2)."""
+    from feseg.cli import main
+    from feseg.params import load_config
+    from feseg.run import OutputError, simulate
+
+    if MPI.COMM_WORLD.rank == 0:
+        (outdir / "diagnostics.csv").mkdir(parents=True)
+    MPI.COMM_WORLD.Barrier()
+    cfg = load_config(binary, ["numerics.t_end=10", "numerics.cells=10"])
+    with pytest.raises(OutputError, match=r"diagnostics\.csv"):
+        simulate(cfg, outdir, progress=False, prefix="setup_io_")
+    toml = outdir / "c.toml"
+    if MPI.COMM_WORLD.rank == 0:
+        toml.write_text(cfg.to_toml())
+    MPI.COMM_WORLD.Barrier()
+    assert main(["run", str(toml), "--out", str(outdir), "--quiet"]) == 2
+    err = capfd.readouterr().err
+    if MPI.COMM_WORLD.rank == 0:
+        assert "feseg: output error:" in err and "diagnostics.csv" in err
+    assert "Traceback" not in err

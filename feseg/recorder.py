@@ -1,0 +1,251 @@
+"""Outputs at exact times: the schedule of output events and the files they go to.
+
+Events (diagnostics rows, raw and 20-snapshot-averaged profiles, XDMF frames) fall at fixed
+times. Between two accepted steps they are evaluated on the state of the integrator's own
+interpolating polynomial (:meth:`feseg.stepper.History.polynomial`), so output times never
+constrain the step size. Rank 0 writes the CSV and HDF5 files, every rank the XDMF; every
+rank-0 file operation goes through :func:`feseg.parallel.on_root`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mpi4py import MPI
+
+import numpy as np
+from dolfinx.io import XDMFFile
+
+import feseg
+from feseg.output import DiagnosticsCSV, ProfileStore
+from feseg.parallel import on_root
+from feseg.params import Config
+from feseg.stepper import History
+
+log = logging.getLogger("feseg")
+
+#: spacing and count of the snapshots averaged for a profile (as the paper's DEM averages)
+AVG_SPACING, AVG_COUNT = 0.1, 20
+
+
+class UnstableStratificationWarning(UserWarning):
+    """Heavier mixture above lighter: the 1D model cannot capture the overturning."""
+
+
+@dataclass
+class RunStats:
+    """Counters and timings of a run."""
+
+    steps: int = 0
+    newton_its: int = 0
+    linear_its: int = 0
+    rejected: int = 0
+    setup_s: float = 0.0
+    solve_s: float = 0.0
+    output_s: float = 0.0
+    rejections: list = field(default_factory=list)
+
+
+def schedule(cfg: Config, t_start: float) -> list[tuple[float, str, int]]:
+    """Sorted events (t, kind, k) in [t_start, t_end]: 'diag' every ``output.every`` (and at
+    t_start, t_end), 'raw'/'avg' profiles (k = index of the profile time), 'xdmf' frames."""
+    t_end, out = cfg["numerics.t_end"], cfg.sections["output"]
+
+    def grid(step: float) -> list[float]:
+        k0 = math.ceil(t_start / step - 1e-9)
+        ts = [k * step for k in range(k0, math.floor(t_end / step + 1e-9) + 1)]
+        return sorted({t_start, *ts})
+
+    diag = grid(out["every"])
+    if diag[-1] < t_end - 1e-9:
+        diag.append(t_end)
+    events = [(td, "diag", 0) for td in diag]
+    for k, tp in enumerate(profile_times(cfg, t_start)):
+        events.append((tp, "raw", k))
+        if out["profile_average"]:
+            for j in range(AVG_COUNT):
+                ts = round(tp - AVG_SPACING * (AVG_COUNT - 1 - j), 10)
+                if ts >= t_start - 1e-9:
+                    events.append((ts, "avg", k))
+    events += [(tx, "xdmf", 0) for tx in grid(out["xdmf_every"])]
+    events.sort(key=lambda e: (e[0], e[1]))
+    return events
+
+
+def profile_times(cfg: Config, t_start: float) -> list[float]:
+    """The configured profile times inside [t_start, t_end]."""
+    t_end = cfg["numerics.t_end"]
+    return [tp for tp in cfg["output.profile_times"] if t_start - 1e-9 <= tp <= t_end + 1e-9]
+
+
+def density_inversion(y: np.ndarray, f: np.ndarray,
+                      masses: np.ndarray) -> tuple[float, float]:
+    """Largest rise of m_mix = sum m_i f_i over a height of at least a quarter of the layer,
+    relative to the species contrast; and the height where that rise is steepest.
+
+    A quarter of the contrast over a quarter of the layer is needed, so that the thin heavy-rich
+    band that segregation builds under the light surface skin of a well-mixed start (1-3 d, ~10 %
+    of the contrast) is not mistaken for the layer-scale inversion of a light-near-base start.
+    """
+    rise = 0.25 * (y[-1] - y[0])
+    m = masses @ f
+    run_min = np.minimum.accumulate(m)
+    below = np.searchsorted(y, y - rise, side="right") - 1
+    excess = np.where(below >= 0, m - run_min[np.clip(below, 0, None)], 0.0)
+    k = int(np.argmax(excess))
+    contrast = masses.max() - masses.min()
+    if contrast <= 0 or excess[k] <= 0:
+        return 0.0, float(y[0])
+    j = int(np.flatnonzero(m[: k + 1] == run_min[below[k]])[-1])  # where the rise starts
+    slope = np.diff(m[j: k + 1]) / np.diff(y[j: k + 1])
+    s = int(np.argmax(slope)) if slope.size else 0
+    return float(excess[k] / contrast), float(0.5 * (y[j + s] + y[min(j + s + 1, k)]))
+
+
+class Recorder:
+    """Evaluates the scheduled events on interpolated states and writes them."""
+
+    def __init__(self, model: Any, cfg: Config, outdir: Path | None, comm: MPI.Comm,
+                 stats: RunStats, t_start: float, resume_t: float | None, avg_acc: dict):
+        self.model, self.cfg, self.outdir, self.comm, self.stats = model, cfg, outdir, comm, stats
+        self.names = cfg.names
+        self.events = schedule(cfg, t_start)
+        self.prof_times = profile_times(cfg, t_start)
+        self.ev_i = 0
+        if resume_t is not None:
+            while self.ev_i < len(self.events) and self.events[self.ev_i][0] <= resume_t + 1e-9:
+                self.ev_i += 1
+        self.avg_acc = avg_acc
+        self.n_avg = {k: sum(1 for e in self.events if e[1] == "avg" and e[2] == k)
+                      for k in range(len(self.prof_times))}
+        self.rows: list[dict] = []
+        self.last_dt = cfg["numerics.dt"]
+        self.warned = False
+        self.csv = self.store = self.xdmf = None
+        if outdir is not None:
+            self._open(resume_t)
+
+    def _open(self, resume_t: float | None) -> None:
+        names, outdir, model = self.names, self.outdir, self.model
+        columns = ["t", "h", "v_avg", "v_surface", "phi_avg"]
+        columns += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
+        columns += ["dt", "steps", "newton_its", "linear_its", "rejected"]
+
+        def open_files() -> None:
+            self.csv = DiagnosticsCSV(outdir / "diagnostics.csv", columns, resume_t)
+            self.store = ProfileStore(outdir / "profiles.h5", names, model.xi, resume_t)
+            (outdir / "config.toml").write_text(
+                self.cfg.to_toml(f"# resolved configuration, feseg {feseg.__version__}\n"))
+
+        on_root(self.comm, open_files)
+        # a killed writer can leave fields.h5 unopenable: a resumed run starts a new series
+        name = "fields.xdmf" if resume_t is None else f"fields_resumed_t{resume_t:g}.xdmf"
+        self.xdmf = XDMFFile(self.comm, str(outdir / name), "w")
+        h_now = model.h
+        model.set_height(model.h_ref)  # frames live on the reference grid [0, h_min]
+        self.xdmf.write_mesh(model.msh)
+        model.set_height(h_now)
+
+    def emit_until(self, hist: History, t_hi: float) -> None:
+        """Emit every event with time <= t_hi on the polynomial through ``hist``."""
+        while self.ev_i < len(self.events) and self.events[self.ev_i][0] <= t_hi + 1e-9:
+            tk, kind, k = self.events[self.ev_i]
+            s = hist.polynomial(tk)
+            self.emit(tk, kind, k, s.x, s.h)
+            self.ev_i += 1
+
+    def emit(self, tk: float, kind: str, k: int, state: np.ndarray, hk: float) -> None:
+        """Evaluate one output event on ``state`` at grid height ``hk``."""
+        tt = time.perf_counter()
+        model = self.model
+        h_save = model.h
+        model.set_height(hk)
+        model.w_tmp.x.array[:] = state
+        if kind == "diag":
+            self._diag_row(tk, hk)
+        elif kind in ("raw", "avg"):
+            self._profile(tk, kind, k)
+        elif kind == "xdmf" and self.xdmf is not None:
+            for name, fn in model.out_funcs.items():
+                fn.interpolate(model._exprs[name])
+                self.xdmf.write_function(fn, tk)
+        model.set_height(h_save)
+        self.stats.output_s += time.perf_counter() - tt
+
+    def _diag_row(self, tk: float, hk: float) -> None:
+        st = self.stats
+        row = {"t": tk, **self.model.scalars()}
+        row.update(dt=self.last_dt, steps=st.steps, newton_its=st.newton_its,
+                   linear_its=st.linear_its, rejected=st.rejected)
+        self.rows.append(row)
+        prof = self.model.profiles(fields=[f"f_{n}" for n in self.names])
+
+        def write() -> None:
+            if self.csv is not None:
+                self.csv.write(row)
+            f = np.array([prof[f"f_{n}"] for n in self.names])
+            if self.store is not None:
+                self.store.append_spacetime(tk, hk, f)
+            self._check_stratification(prof["y"], f, tk)
+
+        on_root(self.comm, write)
+        self.warned = self.comm.bcast(self.warned, root=0)
+
+    def _profile(self, tk: float, kind: str, k: int) -> None:
+        prof = self.model.profiles()
+
+        def write() -> None:
+            if self.store is None:
+                return
+            if kind == "raw":
+                self.store.write_profile("raw", tk, prof)
+                return
+            n, acc = self.avg_acc.get(k, (0, {}))
+            acc = {key: acc.get(key, 0.0) + v for key, v in prof.items()}
+            n += 1
+            self.avg_acc[k] = (n, acc)
+            if n == self.n_avg[k]:
+                self.store.write_profile("avg", self.prof_times[k],
+                                         {key: v / n for key, v in acc.items()}, n)
+                del self.avg_acc[k]
+
+        on_root(self.comm, write)
+
+    def _check_stratification(self, y: np.ndarray, f: np.ndarray, when: float) -> None:
+        """Warn once (rank 0) when a layer-scale density inversion is present."""
+        if self.warned or len(self.names) < 2:
+            return
+        inv, ywhere = density_inversion(y, f, np.asarray(self.model.masses))
+        if inv > 0.25:
+            self.warned = True
+            warnings.warn(
+                f"unstable stratification at t = {when:g}: the mixture density rises with height "
+                f"by {100 * inv:.0f}% of the species contrast (steepest near y = {ywhere:.1f}). "
+                "DEM shows a Rayleigh-Taylor-like overturning in the cross-slope (y-z) plane "
+                "here, which the 1D column model cannot capture: its mixing is much slower.",
+                UnstableStratificationWarning, stacklevel=2)
+
+    def flush(self) -> None:
+        """Push buffered space-time rows to disk (before a checkpoint). Collective: the store
+        exists on rank 0 only, so the condition is evaluated inside the rank-0 function."""
+        on_root(self.comm, lambda: self.store.flush() if self.store is not None else None)
+
+    def close(self) -> None:
+        """Close every file (collective)."""
+        def close_root() -> None:
+            if self.csv is not None:
+                self.csv.close()
+            if self.store is not None:
+                self.store.close()
+
+        try:
+            on_root(self.comm, close_root)
+        finally:
+            if self.xdmf is not None:
+                self.xdmf.close()
