@@ -124,6 +124,11 @@ class ChuteModel:
                                          "shear_rate_eps", "pressure_min")},
         }
         self.mass_c = [const(m) for m in self.masses]
+        # the well-posed window of the JFP law and the Barker-Gray (2017) low-I branch
+        self.I_window = rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
+        self.par["bg_I1"] = const(self.I_window[0])
+        self.par["bg_A"] = const(rheology.barker_gray_constant(self.I_window[0], rh["mu_s"],
+                                                                rh["mu_m"], rh["I0"]))
 
         cl = self.closures(self.w)
         cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
@@ -204,7 +209,11 @@ class ChuteModel:
             sigma, gdot, rho_mix, k["tan"], kind, k["a_constant"], k["pressure_min"])
         P_eff = rheology.smooth_max(P, k["pressure_min"])
         I = rheology.inertial_number(gdot, P_eff, rho_mix)
-        mu = rheology.friction_coefficient(I, k["mu_s"], k["mu_m"], k["I0"])
+        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
+            mu = rheology.friction_coefficient_regularised(
+                I, k["mu_s"], k["mu_m"], k["I0"], k["bg_I1"], k["bg_A"])
+        else:
+            mu = rheology.friction_coefficient(I, k["mu_s"], k["mu_m"], k["I0"])
         phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
         a = rheology.anisotropy(I, kind, k["a_constant"])
         tau = 2.0 * mu * P_eff / gdot * D
@@ -237,7 +246,8 @@ class ChuteModel:
     def _build_diagnostics(self, dx: ufl.Measure) -> None:
         cl = self.closures(self.w_tmp)
         y = ufl.SpatialCoordinate(self.msh)[0]
-        forms = [1.0 * dx(domain=self.msh), cl.u[0] * dx, cl.phi * dx]
+        forms = [1.0 * dx(domain=self.msh), cl.u[0] * dx, cl.phi * dx,
+                 self.illposed_indicator(cl.I) * dx]
         for fi in cl.f:
             forms += [cl.phi * fi * dx, y * cl.phi * fi * dx, fi * dx]
         self._scalar_forms = [fem.form(F) for F in forms]
@@ -264,6 +274,15 @@ class ChuteModel:
         top = np.flatnonzero(np.isclose(xi, 1.0))
         self._top = int(top[0]) if top.size else -1
 
+    def illposed_indicator(self, I: object) -> object:
+        """1 where the mu(I) law in use is ill-posed (Barker et al. 2015), else 0: outside
+        (I_1^N, I_2^N) for the JFP law, above I_2^N with the Barker-Gray regularisation."""
+        lo, hi = self.I_window
+        high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
+        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
+            return high
+        return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
+
     def mean_packing_fraction(self, state: np.ndarray) -> float:
         """mean(phi) = int phi dy / h of a state (for the layer height h_min phi_max / mean phi)."""
         self.w_tmp.x.array[:] = state
@@ -280,14 +299,15 @@ class ChuteModel:
         glob = np.empty_like(vals)
         self.comm.Allreduce(vals, glob, op=MPI.SUM)
         vals = glob
-        length, vint, phiint = vals[:3]
-        out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length}
+        length, vint, phiint, illposed = vals[:4]
+        out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length,
+               "illposed_fraction": illposed / length}
         fem_v1 = self.out_funcs["v_x"]
         fem_v1.interpolate(self._exprs["v_x"])
         vs = fem_v1.x.array[self._top] if self._top >= 0 else -np.inf
         out["v_surface"] = self.comm.allreduce(vs, op=MPI.MAX)
         for i, name in enumerate(self.cfg.names):
-            m0, m1, fint = vals[3 + 3 * i: 6 + 3 * i]
+            m0, m1, fint = vals[4 + 3 * i: 7 + 3 * i]
             out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
             out[f"mean_f_{name}"] = fint / length
         return out

@@ -51,6 +51,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "a_constant": 0.35 / 3.0,
         "shear_rate_eps": 1.0e-5,
         "pressure_min": 1.0e-3,
+        "regularisation": "none",
     },
     "numerics": {
         "cells": 100,
@@ -86,6 +87,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 _CHOICES = {
     "mixture.initial_velocity": ("rest", "bagnold"),
     "rheology.anisotropy": ("variable", "constant", "off"),
+    "rheology.regularisation": ("none", "barker-gray-2017"),
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
 }
@@ -301,6 +303,7 @@ def validate(raw: dict) -> Config:
     num("rheology.a_constant", 0.0, 1.0)
     num("rheology.shear_rate_eps", 0.0, 1.0, open_lo=True)
     num("rheology.pressure_min", 0.0, 1.0, open_lo=True)
+    choice("rheology.regularisation")
 
     nu = merged["numerics"]
     num("numerics.cells", 2, 10**7, integer=True)

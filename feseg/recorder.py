@@ -133,7 +133,7 @@ class Recorder:
 
     def _open(self, resume_t: float | None) -> None:
         names, outdir, model = self.names, self.outdir, self.model
-        columns = ["t", "h", "v_avg", "v_surface", "phi_avg"]
+        columns = ["t", "h", "v_avg", "v_surface", "phi_avg", "illposed_fraction"]
         columns += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
         columns += ["dt", "steps", "newton_its", "linear_its", "rejected"]
 

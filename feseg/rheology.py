@@ -10,6 +10,7 @@ The functions accept UFL expressions or numpy arrays alike (only arithmetic and 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -69,3 +70,62 @@ def pressure_from_normal_stress(
         I = inertial_number(shear_rate, smooth_max(P, pressure_min), rho_mix)
         P = (1.0 - anisotropy(I, kind, a_constant) * tan_theta) * sigma
     return P
+
+
+# ---------------------------------------------------------------- well-posedness (Barker et al.)
+#: Barker & Gray (2017) exponent of the low-I branch (it must stay below 2 for well-posedness)
+BG_ALPHA = 1.9
+
+
+def _jfp_slope(I: Any, mu_s: float, mu_m: float, I0: float) -> Any:
+    """mu'(I) = (mu_m - mu_s) I0 / (I + I0)^2 for the JFP law."""
+    return (mu_m - mu_s) * I0 / (I + I0) ** 2
+
+
+def wellposedness_coefficient(I: Any, mu_s: float, mu_m: float, I0: float) -> Any:
+    """Barker et al. (2015) C(I) = 4 nu^2 - 4 nu + mu^2 (1 - nu/2)^2 with nu = I mu'(I) / mu(I);
+    incompressible mu(I) flow is ill-posed where C > 0 (very low and very high I)."""
+    mu = friction_coefficient(I, mu_s, mu_m, I0)
+    nu = I * _jfp_slope(I, mu_s, mu_m, I0) / mu
+    return 4.0 * nu * nu - 4.0 * nu + mu * mu * (1.0 - nu / 2.0) ** 2
+
+
+def wellposed_window(mu_s: float, mu_m: float, I0: float) -> tuple[float, float]:
+    """(I_1^N, I_2^N): the JFP mu(I) is well-posed (C < 0) for I_1^N < I < I_2^N.
+
+    Both roots of C(I) = 0 are bracketed on a log grid and refined by bisection (Brent).
+    For the paper's parameters: (0.01603, 1.3065).
+    """
+    from scipy.optimize import brentq
+
+    C = lambda s: float(wellposedness_coefficient(math.exp(s), mu_s, mu_m, I0))
+    grid = np.linspace(math.log(1e-9), math.log(1e3), 2001)
+    vals = np.array([C(s) for s in grid])
+    flips = np.flatnonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))
+    if flips.size != 2:
+        raise ValueError(f"mu(I) (mu_s={mu_s}, mu_m={mu_m}, I0={I0}) has no well-posed window")
+    lo, hi = (math.exp(brentq(C, grid[k], grid[k + 1], xtol=1e-14)) for k in flips)
+    return lo, hi
+
+
+def barker_gray_constant(I1: float, mu_s: float, mu_m: float, I0: float,
+                         alpha: float = BG_ALPHA) -> float:
+    """A_- = I_1 exp(alpha / mu(I_1)^2), so that sqrt(alpha / ln(A_- / I)) = mu(I) at I = I_1
+    (Barker & Gray 2017, eq. 6.4, with mu_inf = 0)."""
+    mu1 = float(friction_coefficient(I1, mu_s, mu_m, I0))
+    return I1 * math.exp(alpha / mu1**2)
+
+
+def friction_coefficient_regularised(I: Any, mu_s: float, mu_m: float, I0: float, I1: float,
+                                     A: float, alpha: float = BG_ALPHA) -> Any:
+    """Barker & Gray (2017) partial regularisation: mu = sqrt(alpha / ln(A_- / I)) for I < I_1
+    (well-posed down to I -> 0, no yield stress: the material creeps), JFP mu(I) above.
+
+    UFL or numpy; continuous at I_1 by the choice of A_-.
+    """
+    if isinstance(I, (float, int, np.ndarray)):
+        Ic = np.maximum(I, 1e-300)
+        low = np.sqrt(alpha / np.log(A / Ic))
+        return np.where(I < I1, low, friction_coefficient(I, mu_s, mu_m, I0))
+    low = ufl.sqrt(alpha / ufl.ln(A / ufl.max_value(I, 1e-300)))
+    return ufl.conditional(ufl.lt(I, I1), low, friction_coefficient(I, mu_s, mu_m, I0))

@@ -42,3 +42,31 @@ def test_setup_write_failure_is_one_error_on_every_rank(outdir, binary, capfd):
     if MPI.COMM_WORLD.rank == 0:
         assert "feseg: output error:" in err and "diagnostics.csv" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.mpi
+def test_progress_and_rejection_lines(binary, capfd, caplog):
+    """The progress line never shows a negative wall time or a dt above numerics.dt_max, and a
+    rejected step is logged once (rank 0), not once per rank."""
+    import logging
+    import re
+
+    from feseg.params import load_config
+    from feseg.run import simulate
+
+    cfg = load_config(binary, ["numerics.t_end=3000", "numerics.cells=20",
+                               "numerics.dt_max=150", "output.progress_every_s=1e-9"])
+    with caplog.at_level(logging.INFO, logger="feseg"):
+        res = simulate(cfg, None, progress=True, prefix="progress_")
+    err = capfd.readouterr().err
+    rejected = [r for r in caplog.records if "step rejected" in r.getMessage()]
+    if MPI.COMM_WORLD.rank == 0:
+        lines = [ln for ln in err.replace("\r", "\n").splitlines() if "wall =" in ln]
+        assert len(lines) > 10
+        walls = [float(re.search(r"wall = +(-?[\d.]+) s", ln).group(1)) for ln in lines]
+        dts = [float(re.search(r"dt = +([\d.e+-]+)", ln).group(1)) for ln in lines]
+        assert min(walls) >= 0 and "-0.0" not in err
+        assert max(dts) <= 150.0
+        assert len(rejected) == res.stats.rejected > 0
+    else:
+        assert "wall =" not in err and not rejected
