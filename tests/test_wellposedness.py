@@ -67,7 +67,7 @@ def test_config_choice_and_the_illposed_fraction_of_a_start_from_rest():
 
     base = {"mixture": {"names": ["g"], "density_ratios": [1.0], "composition": [1.0]},
             "numerics": {"cells": 10, "t_end": 1.0}, "output": {"progress_every_s": 0.0}}
-    with pytest.raises(ConfigError, match="rheology.regularisation"):
+    with pytest.raises(ConfigError, match=r"rheology\.regularisation"):
         load_config(base, ["rheology.regularisation=tikhonov"])
     fr = {}
     for reg in ("none", "barker-gray-2017"):
