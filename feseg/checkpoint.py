@@ -63,6 +63,8 @@ def _plain(v: Any) -> Any:
     """Values as plain Python (numpy scalars and tuples normalised) for comparison."""
     if isinstance(v, (list, tuple, np.ndarray)):
         return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
     if isinstance(v, (np.integer, np.floating)):
         return v.item()
     if isinstance(v, int) and not isinstance(v, bool):

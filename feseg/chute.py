@@ -68,6 +68,86 @@ class Closures:
     fluxes: list  # J_i for the N-1 unknown species
 
 
+class SteppedModelMixin:
+    """What every model shares: the stepper interface (:class:`feseg.stepper.SteppedModel`) on
+    top of ``comm``, ``cfg``, ``N``, ``idx_u``, ``idx_f``, ``I_window`` and a
+    ``mean_packing_fraction(state)``."""
+
+    def illposed_indicator(self, I: object) -> object:
+        """1 where the mu(I) law in use is ill-posed (Barker et al. 2015), else 0: outside
+        (I_1^N, I_2^N) for the JFP law, above I_2^N with the Barker-Gray regularisation."""
+        lo, hi = self.I_window
+        high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
+        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
+            return high
+        return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
+
+    def implied_height(self, state: np.ndarray) -> float:
+        """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
+        phi = self.mean_packing_fraction(state)
+        return self.cfg["chute.h_min"] * self.cfg["rheology.phi_max"] / phi
+
+    def is_finite(self, state: np.ndarray) -> bool:
+        """Every dof finite on every rank (collective)."""
+        return self.comm.allreduce(bool(np.all(np.isfinite(state))), op=MPI.LAND)
+
+    def bounds(self, state: np.ndarray) -> tuple[float, float] | None:
+        """(min, max) over all ranks of every f_i (f_N = 1 - sum included); None for N = 1."""
+        if self.N == 1:
+            return None
+        fv = self.species_values(state)
+        lo = self.comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
+        hi = self.comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
+        return float(lo), float(hi)
+
+    def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
+        """max(|e_v|_inf / (v_rtol max(|v|_inf, 1e-2)), |e_f|_inf / f_atol) over all ranks."""
+        nu = self.cfg.sections["numerics"]
+        ev = np.abs(e[self.idx_u]).max(initial=0.0)
+        vmax = np.abs(new[self.idx_u]).max(initial=0.0)
+        ef = np.abs(e[self.idx_f]).max(initial=0.0) if self.idx_f is not None else 0.0
+        loc, glob = np.array([ev, vmax, ef], dtype=float), np.empty(3)
+        self.comm.Allreduce(loc, glob, op=MPI.MAX)
+        ev, vmax, ef = glob
+        return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
+
+    def species_values(self, arr: np.ndarray) -> np.ndarray:
+        """Nodal values of all N species, shape (n_nodes, N), from a state array."""
+        if self.N == 1:
+            return np.ones((1, 1))
+        fu = arr[self.idx_f].reshape(-1, self.N - 1)
+        return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
+
+
+
+def model_constants(msh: mesh.Mesh, cfg: Config) -> tuple[dict, list, tuple[float, float]]:
+    """Every parameter as a fem.Constant (one compiled form serves all parameter values), the
+    particle masses, and the well-posed I window with the Barker-Gray constants bg_I1, bg_A."""
+    const = lambda v: fem.Constant(msh, PETSc.ScalarType(v))
+    rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
+    th = cfg.theta
+    par = {
+        "sin": const(math.sin(th)), "cos": const(math.cos(th)), "tan": const(math.tan(th)),
+        "c": const(sg["c"]), "b": const(sg["b"]),
+        "pressure_floor": const(segregation_pressure_floor(cfg)),
+        **{k: const(rh[k]) for k in ("mu_s", "mu_m", "I0", "phi_max", "beta", "a_constant",
+                                     "shear_rate_eps", "pressure_min")},
+    }
+    window = rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
+    par["bg_I1"] = const(window[0])
+    par["bg_A"] = const(rheology.barker_gray_constant(window[0], rh["mu_s"], rh["mu_m"],
+                                                      rh["I0"]))
+    return par, [const(float(m)) for m in cfg.masses], window
+
+
+def friction(I: object, par: dict, cfg: Config) -> object:
+    """mu(I): JFP, or with the Barker-Gray (2017) low-I branch (``rheology.regularisation``)."""
+    if cfg["rheology.regularisation"] == "barker-gray-2017":
+        return rheology.friction_coefficient_regularised(
+            I, par["mu_s"], par["mu_m"], par["I0"], par["bg_I1"], par["bg_A"])
+    return rheology.friction_coefficient(I, par["mu_s"], par["mu_m"], par["I0"])
+
+
 def interval_mesh(comm: MPI.Comm, cells: int, h: float, grading: float) -> mesh.Mesh:
     """Interval [0, h]; ``grading`` g in [0, 1) refines towards the free surface with the map
     y = h [(1 - g) xi + g (1 - (1 - xi)^2)] (cell size near y = h shrinks by 1 - g)."""
@@ -78,7 +158,7 @@ def interval_mesh(comm: MPI.Comm, cells: int, h: float, grading: float) -> mesh.
     return msh
 
 
-class ChuteModel:
+class ChuteModel(SteppedModelMixin):
     """Spaces, closures, residual and solver for the 1D chute, built once and reused."""
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD, prefix: str = "feseg_chute_"):
@@ -113,22 +193,7 @@ class ChuteModel:
         self.theta = cfg.theta
         self.tan = math.tan(self.theta)
         self.pressure_floor = segregation_pressure_floor(cfg)
-        # every parameter is a fem.Constant: one compiled form serves all parameter values
-        const = lambda v: fem.Constant(self.msh, PETSc.ScalarType(v))
-        rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
-        self.par = {
-            "sin": const(math.sin(self.theta)), "cos": const(math.cos(self.theta)),
-            "tan": const(self.tan), "c": const(sg["c"]), "b": const(sg["b"]),
-            "pressure_floor": const(self.pressure_floor),
-            **{k: const(rh[k]) for k in ("mu_s", "mu_m", "I0", "phi_max", "beta", "a_constant",
-                                         "shear_rate_eps", "pressure_min")},
-        }
-        self.mass_c = [const(m) for m in self.masses]
-        # the well-posed window of the JFP law and the Barker-Gray (2017) low-I branch
-        self.I_window = rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
-        self.par["bg_I1"] = const(self.I_window[0])
-        self.par["bg_A"] = const(rheology.barker_gray_constant(self.I_window[0], rh["mu_s"],
-                                                                rh["mu_m"], rh["I0"]))
+        self.par, self.mass_c, self.I_window = model_constants(self.msh, cfg)
 
         cl = self.closures(self.w)
         cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
@@ -209,11 +274,7 @@ class ChuteModel:
             sigma, gdot, rho_mix, k["tan"], kind, k["a_constant"], k["pressure_min"])
         P_eff = rheology.smooth_max(P, k["pressure_min"])
         I = rheology.inertial_number(gdot, P_eff, rho_mix)
-        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
-            mu = rheology.friction_coefficient_regularised(
-                I, k["mu_s"], k["mu_m"], k["I0"], k["bg_I1"], k["bg_A"])
-        else:
-            mu = rheology.friction_coefficient(I, k["mu_s"], k["mu_m"], k["I0"])
+        mu = friction(I, k, self.cfg)
         phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
         a = rheology.anisotropy(I, kind, k["a_constant"])
         tau = 2.0 * mu * P_eff / gdot * D
@@ -274,14 +335,18 @@ class ChuteModel:
         top = np.flatnonzero(np.isclose(xi, 1.0))
         self._top = int(top[0]) if top.size else -1
 
-    def illposed_indicator(self, I: object) -> object:
-        """1 where the mu(I) law in use is ill-posed (Barker et al. 2015), else 0: outside
-        (I_1^N, I_2^N) for the JFP law, above I_2^N with the Barker-Gray regularisation."""
-        lo, hi = self.I_window
-        high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
-        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
-            return high
-        return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
+    def diagnostic_columns(self) -> list[str]:
+        """The diagnostics.csv columns this model's :meth:`scalars` fills (besides t and the
+        step counters)."""
+        cols = ["h", "v_avg", "v_surface", "phi_avg", "illposed_fraction"]
+        return cols + [f"ycom_{n}" for n in self.cfg.names] + [f"mean_f_{n}" for n in
+                                                                 self.cfg.names]
+
+    def xdmf_fields(self) -> list[fem.Function]:
+        """The output functions, evaluated on ``w_tmp`` (for XDMF frames)."""
+        for name, fn in self.out_funcs.items():
+            fn.interpolate(self._exprs[name])
+        return list(self.out_funcs.values())
 
     def mean_packing_fraction(self, state: np.ndarray) -> float:
         """mean(phi) = int phi dy / h of a state (for the layer height h_min phi_max / mean phi)."""
@@ -330,45 +395,6 @@ class ChuteModel:
         res = {n: np.concatenate(v)[self._order] for n, v in data.items()}
         res["y"] = self.xi * self.h
         return res
-
-    # ------------------------------------------------------------------ stepper interface
-    def implied_height(self, state: np.ndarray) -> float:
-        """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
-        phi = self.mean_packing_fraction(state)
-        return self.cfg["chute.h_min"] * self.cfg["rheology.phi_max"] / phi
-
-    def is_finite(self, state: np.ndarray) -> bool:
-        """Every dof finite on every rank (collective)."""
-        return self.comm.allreduce(bool(np.all(np.isfinite(state))), op=MPI.LAND)
-
-    def bounds(self, state: np.ndarray) -> tuple[float, float] | None:
-        """(min, max) over all ranks of every f_i (f_N = 1 - sum included); None for N = 1."""
-        if self.N == 1:
-            return None
-        fv = self.species_values(state)
-        lo = self.comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
-        hi = self.comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
-        return float(lo), float(hi)
-
-    def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
-        """max(|e_v|_inf / (v_rtol max(|v|_inf, 1e-2)), |e_f|_inf / f_atol) over all ranks."""
-        nu = self.cfg.sections["numerics"]
-        ev = np.abs(e[self.idx_u]).max(initial=0.0)
-        vmax = np.abs(new[self.idx_u]).max(initial=0.0)
-        ef = np.abs(e[self.idx_f]).max(initial=0.0) if self.idx_f is not None else 0.0
-        loc, glob = np.array([ev, vmax, ef], dtype=float), np.empty(3)
-        self.comm.Allreduce(loc, glob, op=MPI.MAX)
-        ev, vmax, ef = glob
-        return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
-
-    # ------------------------------------------------------------------ state access
-    def species_values(self, arr: np.ndarray) -> np.ndarray:
-        """Nodal values of all N species, shape (n_nodes, N), from a state array."""
-        if self.N == 1:
-            return np.ones((1, 1))
-        fu = arr[self.idx_f].reshape(-1, self.N - 1)
-        return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
-
 
 
 def segregation_pressure_floor(cfg: Config) -> float:

@@ -1,6 +1,7 @@
 """Weak forms shared by every dimension.
 
-Momentum (the pressure term -p div w is absent where P is a column integral, as in 1D):
+Momentum (in 1D, where P comes from a column integral, the pressure and advection terms are
+absent; in 2D/3D sigma = -p (I + beta n n) + tau, see :func:`cauchy_stress`):
 
     int rho_b (du/dt - g) . w dx + int tau : grad(w) dx = 0,   tau = mu(I) P D / (gdot / 2)
 
@@ -43,3 +44,21 @@ def lithostatic_residual(sigma: Any, q: Any, weight: Any, normal_up: Any, dx: An
     """Least-squares residual of d sigma/dn = -weight: int (sigma_n + weight) q_n dx."""
     dn = lambda z: ufl.dot(ufl.grad(z), normal_up)
     return (dn(sigma) + weight) * dn(q) * dx
+
+
+def continuity_residual(L: Any, q: Any, dx: Any) -> Any:
+    """R_p(q) = -int q div(u) dx with div(u) = tr(L) (incompressible mixture velocity)."""
+    return -q * ufl.tr(L) * dx
+
+
+def cauchy_stress(p: Any, tau: Any, beta: Any, normal3: Any) -> Any:
+    """sigma = -p (I + beta n n) + tau: the isotropic pressure, the extra normal stress on planes
+    parallel to the base (beta = a tan(theta) / (1 - a tan(theta)), so that the normal stress
+    there is p / (1 - a tan(theta)), the 1D closure P = (1 - a tan(theta)) sigma_yy), and the
+    deviatoric mu(I) stress."""
+    return -p * (ufl.Identity(3) + beta * ufl.outer(normal3, normal3)) + tau
+
+
+def convective_acceleration(L: Any, u3: Any) -> Any:
+    """(u . grad) u = L u for the 3x3 velocity gradient L (derivatives off the mesh are 0)."""
+    return L * u3

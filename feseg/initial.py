@@ -109,3 +109,25 @@ def bagnold_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
     th = cfg.theta
     k = (2.0 / 3.0) * I * math.sqrt(phi * math.cos(th) * (1.0 - a * math.tan(th)))
     return k * (h**1.5 - np.clip(h - y, 0.0, None) ** 1.5)
+
+
+def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
+    """eta(z) in d, by which the layered initial profile is displaced: f(y, z) = f_0(y - eta(z)).
+
+    ``mixture.perturbation``: mode n > 0 gives eta = A cos(2 pi n z / W); mode 0 a seeded random
+    sum of the modes m = 1..W/2 (wavelengths down to 2 d) with normal amplitudes and uniform
+    phases, scaled so that max |eta| = A. A = 0 gives the z-invariant state.
+    """
+    p = cfg["mixture.perturbation"]
+    A, n, W = p["amplitude"], p["mode"], cfg["domain.width"]
+    if A == 0:
+        return np.zeros_like(z)
+    if n > 0:
+        return A * np.cos(2 * math.pi * n * z / W)
+    rng = np.random.default_rng(p["seed"])
+    m = np.arange(1, max(2, int(W / 2)) + 1)
+    amp, phase = rng.standard_normal(m.size), rng.uniform(0, 2 * math.pi, m.size)
+    eta = lambda s: (amp[:, None] * np.cos(2 * math.pi * m[:, None] * s / W
+                                           + phase[:, None])).sum(axis=0)
+    scale = np.abs(eta(np.linspace(0.0, W, 4001))).max()
+    return A * eta(np.asarray(z, dtype=float)) / scale

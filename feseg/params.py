@@ -34,11 +34,13 @@ COMPOSITION_TOL = 1.0e-4
 REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
+    "domain": {"kind": "column", "width": 20.0, "sides": "periodic"},
     "chute": {"theta_deg": 25.0, "h_min": 24.0},
     "mixture": {
         "initial": "mixed",
         "interface_width": 0.5,
         "initial_velocity": "rest",
+        "perturbation": {"amplitude": 0.0, "mode": 1, "seed": 0},
     },
     "segregation": {"c": 3.0, "b": 0.041, "pressure_floor": "auto"},
     "rheology": {
@@ -55,6 +57,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     },
     "numerics": {
         "cells": 100,
+        "cells_z": 0,
         "degree": 2,
         "t_start": 0.0,
         "t_end": 6000.0,
@@ -85,6 +88,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 _CHOICES = {
+    "domain.kind": ("column", "cross-section"),
+    "domain.sides": ("periodic", "free-slip"),
     "mixture.initial_velocity": ("rest", "bagnold"),
     "rheology.anisotropy": ("variable", "constant", "off"),
     "rheology.regularisation": ("none", "barker-gray-2017"),
@@ -143,6 +148,8 @@ def _toml_value(v: Any) -> str:
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
     if isinstance(v, float):
         return repr(v)
     return str(v)
@@ -211,7 +218,16 @@ def validate(raw: dict) -> Config:
                 allowed = sorted(set(merged[sec]) | {r.split(".")[1] for r in REQUIRED
                                                     if r.startswith(sec + ".")})
                 raise ConfigError(f"{sec}.{k}", f"unknown key; allowed: {', '.join(allowed)}")
-            merged[sec][k] = v
+            if isinstance(merged[sec].get(k), dict):
+                if not isinstance(v, dict):
+                    raise ConfigError(f"{sec}.{k}", f"must be a table (got {v!r})")
+                bad = sorted(set(v) - set(merged[sec][k]))
+                if bad:
+                    raise ConfigError(f"{sec}.{k}.{bad[0]}", "unknown key; allowed: "
+                                      + ", ".join(merged[sec][k]))
+                merged[sec][k] = {**merged[sec][k], **v}
+            else:
+                merged[sec][k] = v
     for key in REQUIRED:
         sec, k = key.split(".")
         if k not in merged[sec]:
@@ -280,6 +296,7 @@ def validate(raw: dict) -> Config:
             )
         mix["initial"] = str(p.resolve())
     num("mixture.interface_width", 0.0)
+    _validate_domain(merged)
     choice("mixture.initial_velocity")
 
     num("chute.theta_deg", 0.0, 90.0, open_lo=True)
@@ -355,6 +372,34 @@ def validate(raw: dict) -> Config:
     cfg = Config(merged)
     _check_steady_flow_exists(cfg)
     return cfg
+
+
+def _validate_domain(merged: dict) -> None:
+    """domain.*, numerics.cells_z and mixture.perturbation (the cross-section's keys)."""
+    dom, nu, mix = merged["domain"], merged["numerics"], merged["mixture"]
+    for key in ("kind", "sides"):
+        if dom[key] not in _CHOICES[f"domain.{key}"]:
+            raise ConfigError(f"domain.{key}", f"must be one of "
+                              f"{', '.join(_CHOICES[f'domain.{key}'])} (got {dom[key]!r})")
+    w = dom["width"]
+    if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 < w <= 1e4:
+        raise ConfigError("domain.width", f"must be a number in (0, 1e4] d (got {w!r})")
+    dom["width"] = float(w)
+    cz = nu["cells_z"]
+    if isinstance(cz, bool) or not isinstance(cz, int) or not 0 <= cz <= 10**5 or cz == 1:
+        raise ConfigError("numerics.cells_z", "must be an integer >= 2, or 0 for cells of "
+                          f"aspect ~1 (got {cz!r})")
+    pert = mix["perturbation"]
+    amp, mode, seed = pert["amplitude"], pert["mode"], pert["seed"]
+    if isinstance(amp, bool) or not isinstance(amp, (int, float)) or not 0 <= amp <= 5.0:
+        raise ConfigError("mixture.perturbation.amplitude",
+                          f"must be a number in [0, 5] d (got {amp!r})")
+    if isinstance(mode, bool) or not isinstance(mode, int) or not 0 <= mode <= 1000:
+        raise ConfigError("mixture.perturbation.mode",
+                          f"must be an integer in [0, 1000]; 0 = seeded random (got {mode!r})")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("mixture.perturbation.seed", f"must be an integer >= 0 (got {seed!r})")
+    pert["amplitude"] = float(amp)
 
 
 def _check_steady_flow_exists(cfg: Config) -> None:

@@ -133,8 +133,7 @@ class Recorder:
 
     def _open(self, resume_t: float | None) -> None:
         names, outdir, model = self.names, self.outdir, self.model
-        columns = ["t", "h", "v_avg", "v_surface", "phi_avg", "illposed_fraction"]
-        columns += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
+        columns = ["t", *model.diagnostic_columns()]
         columns += ["dt", "steps", "newton_its", "linear_its", "rejected"]
 
         def open_files() -> None:
@@ -172,8 +171,7 @@ class Recorder:
         elif kind in ("raw", "avg"):
             self._profile(tk, kind, k)
         elif kind == "xdmf" and self.xdmf is not None:
-            for name, fn in model.out_funcs.items():
-                fn.interpolate(model._exprs[name])
+            for fn in model.xdmf_fields():
                 self.xdmf.write_function(fn, tk)
         model.set_height(h_save)
         self.stats.output_s += time.perf_counter() - tt
@@ -219,7 +217,8 @@ class Recorder:
 
     def _check_stratification(self, y: np.ndarray, f: np.ndarray, when: float) -> None:
         """Warn once (rank 0) when a layer-scale density inversion is present."""
-        if self.warned or len(self.names) < 2:
+        if self.warned or len(self.names) < 2 or getattr(self.model, "captures_overturning",
+                                                          False):
             return
         inv, ywhere = density_inversion(y, f, np.asarray(self.model.masses))
         if inv > 0.25:

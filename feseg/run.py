@@ -67,6 +67,15 @@ class Result:
     outdir: Path | None
 
 
+def model_for(cfg: Config) -> type:
+    """The model class of ``domain.kind``: the 1D column or the 2D (y-z) cross-section."""
+    if cfg["domain.kind"] == "cross-section":
+        from feseg.cross_section import CrossSectionModel
+
+        return CrossSectionModel
+    return ChuteModel
+
+
 def set_initial_state(model: ChuteModel, cfg: Config) -> float:
     """Write the initial v, f, P into ``model.w``; returns the initial layer height."""
     W = model.W
@@ -200,11 +209,12 @@ def simulate(
     nu = cfg.sections["numerics"]
     stats = RunStats()
     tic0 = time.perf_counter()
-    model = (model_class or ChuteModel)(cfg, comm, prefix=prefix)
+    model = (model_class or model_for(cfg))(cfg, comm, prefix=prefix)
     stats.setup_s = time.perf_counter() - tic0
     outdir = _prepare_outdir(outdir, comm)
     stepper = Stepper(model, nu, reason_name)
-    h0 = set_initial_state(model, cfg)
+    h0 = (model.set_initial_state(cfg) if hasattr(model, "set_initial_state")
+          else set_initial_state(model, cfg))
     ck_path = outdir / "checkpoint.h5" if outdir is not None else None
     t_start, dt, resume_t, avg_acc = nu["t_start"], nu["dt"], None, {}
     last_dt = dt

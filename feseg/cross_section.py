@@ -1,0 +1,395 @@
+"""The 2D (y-z) cross-section of the periodic chute: invariant along x (downslope), periodic in z
+(cross-slope, width W), 0 <= y <= h(t) normal to the base.
+
+Unknowns in ONE mixed space on a structured quadrilateral mesh:
+
+* u = (u_x, u_y, u_z)    Q2 (u_x carries the downslope shear, u_y and u_z the overturning),
+* p                      Q1 (Taylor-Hood: inf-sup stable),
+* f = (f_1..f_{N-1})     Q2 (f_N = 1 - sum f_i), the degree of the velocity, as in 1D.
+
+With L = grad u (3x3, x-derivatives zero, :mod:`feseg.kinematics`), D = sym L,
+gdot = sqrt(2 D:D + eps^2), I = gdot d sqrt(rho_mix / p_eff), p_eff = smooth max(p, p_min):
+
+    rho_b (du/dt + L u - g) = div sigma,          g = g (sin theta, -cos theta, 0),
+    sigma = -p (I + beta e_y e_y) + mu(I) p_eff D / (gdot / 2),
+    div u = 0,
+    df_i/dt + div(u f_i + (f_i v_i) e_y - D grad f_i) = 0,
+
+with rho_b = phi(I) rho_mix, beta = a tan(theta) / (1 - a tan(theta)) (the stress anisotropy
+as an extra normal stress on planes parallel to the base: in x-, z-invariant flow the normal
+stress there is p / (1 - a tan(theta)), which is the 1D closure P = (1 - a tan(theta)) sigma_yy
+exactly), and the segregation flux and diffusivity of :mod:`feseg.segregation`.
+
+Boundaries: no slip at the base; a flat free-slip lid (u_y = 0, zero tangential traction);
+periodic sides (:mod:`feseg.periodic`) or free-slip walls (u_z = 0). Zero total species flux
+through every boundary (natural). The pressure gauge is one global multiplier: the mean of p
+over the lid is zero, so the lid carries no mean normal load and the z-invariant state is the
+1D column's (p = 0 at the surface).
+
+The layer height h(t) = h_min phi_max / <phi> is applied by rescaling the mesh in y, as in 1D.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import basix.ufl
+import numpy as np
+import ufl
+from dolfinx import fem, mesh
+
+from feseg import initial, kinematics, rheology, segregation
+from feseg.chute import SteppedModelMixin, friction, model_constants, reason_name
+from feseg.forms import (
+    cauchy_stress,
+    continuity_residual,
+    convective_acceleration,
+    momentum_residual,
+    species_residual,
+)
+from feseg.params import Config
+from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem, lu_options
+
+MESH_AXES = ("y", "z")
+VELOCITY_AXES = ("x", "y", "z")
+
+__all__ = ["CrossSectionModel", "reason_name", "section_mesh"]
+
+
+def section_mesh(comm: MPI.Comm, ny: int, nz: int, h: float, width: float,
+                 grading: float) -> mesh.Mesh:
+    """Quadrilaterals on [0, h] x [0, W] (coordinates x[0] = y, x[1] = z), graded toward the
+    surface in y with the map of :func:`feseg.chute.interval_mesh`."""
+    msh = mesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([h, width])], [ny, nz],
+                                mesh.CellType.quadrilateral,
+                                ghost_mode=mesh.GhostMode.shared_facet)
+    if grading > 0:
+        xi = msh.geometry.x[:, 0] / h
+        msh.geometry.x[:, 0] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
+    return msh
+
+
+def cells_z(cfg: Config) -> int:
+    """numerics.cells_z, or (0) cells of aspect ~1 at the mean y spacing."""
+    n = cfg["numerics.cells_z"]
+    if n:
+        return n
+    return max(2, round(cfg["domain.width"] / (cfg["chute.h_min"] / cfg["numerics.cells"])))
+
+
+class CrossSectionModel(SteppedModelMixin):
+    """Spaces, closures, residual and solver of the cross-section, built once and reused."""
+
+    captures_overturning = True
+
+    def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
+                 prefix: str = "feseg_section_"):
+        self.cfg, self.comm, self.prefix = cfg, comm, prefix
+        self.N = cfg.n_species
+        self.masses = [float(m) for m in cfg.masses]
+        nu = cfg.sections["numerics"]
+        self.k = k = nu["degree"]
+        self.h_ref = self.h = cfg["chute.h_min"]
+        self.width = cfg["domain.width"]
+        self.nz = cells_z(cfg)
+        self.msh = section_mesh(comm, nu["cells"], self.nz, self.h_ref, self.width,
+                                nu["surface_grading"])
+        self._x_ref = self.msh.geometry.x[:, 0].copy()
+        cell = self.msh.basix_cell()
+        elems = [basix.ufl.element("Lagrange", cell, k, shape=(3,)),
+                 basix.ufl.element("Lagrange", cell, max(k - 1, 1))]
+        if self.N > 1:
+            elems.append(basix.ufl.element("Lagrange", cell, k, shape=(self.N - 1,)))
+        self.W = fem.functionspace(self.msh, basix.ufl.mixed_element(elems))
+        self.w = fem.Function(self.W, name="state")
+        self.w_n, self.w_nm1, self.w_tmp = (fem.Function(self.W) for _ in range(3))
+        self.one = fem.Constant(self.msh, PETSc.ScalarType(1.0))
+        self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
+        self.idx_u = np.asarray(self.W.sub(0).collapse()[1])
+        self.idx_p = np.asarray(self.W.sub(1).collapse()[1])
+        self.idx_f = np.asarray(self.W.sub(2).collapse()[1]) if self.N > 1 else None
+        self.par, self.mass_c, self.I_window = model_constants(self.msh, cfg)
+        self.tan = math.tan(cfg.theta)
+        fdim = self.msh.topology.dim - 1
+        top = mesh.locate_entities_boundary(self.msh, fdim,
+                                            lambda x: np.isclose(x[0], self.h_ref))
+        tags = mesh.meshtags(self.msh, fdim, np.sort(top), np.full(top.size, 2, dtype=np.int32))
+        self.ds_top = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=2)
+        self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
+        self.F = self._residual()
+        self.bcs = self._boundary_conditions(top)
+        self._build_solver(nu)
+        self._build_diagnostics()
+
+    # ------------------------------------------------------------------ physics
+    def closures(self, w: fem.Function) -> dict:
+        """Every derived field of ``w`` (see the module docstring) as UFL expressions."""
+        k = self.par
+        parts = ufl.split(w)
+        u, p = parts[0], parts[1]
+        if self.N > 1:
+            fu = [parts[2][i] for i in range(self.N - 1)]
+            f = [*fu, 1.0 - sum(fu)]
+        else:
+            f = [self.one]
+        L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
+        D = kinematics.strain_rate(L)
+        gdot = kinematics.shear_rate(D, k["shear_rate_eps"])
+        rho_mix = segregation.mixture_density(f, self.mass_c)
+        P = rheology.smooth_max(p, k["pressure_min"])
+        I = rheology.inertial_number(gdot, P, rho_mix)
+        mu = friction(I, k, self.cfg)
+        phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
+        a = rheology.anisotropy(I, self.cfg["rheology.anisotropy"], k["a_constant"])
+        beta = a * k["tan"] / (1.0 - a * k["tan"])
+        tau = 2.0 * mu * P / gdot * D
+        e_y = ufl.as_vector([0.0, 1.0, 0.0])
+        sigma = cauchy_stress(p, tau, beta, e_y)
+        inv_eta = segregation.inverse_viscosity(gdot, mu, P, k["pressure_floor"])
+        Dif = segregation.diffusivity(gdot, k["b"])
+        n_plane = ufl.as_vector([1.0, 0.0])  # e_y in the mesh axes (y, z)
+        fluxes = []
+        for i in range(self.N - 1):
+            seg = segregation.segregation_flux(i, f, self.mass_c, inv_eta, k["cos"], k["c"])
+            fluxes.append(segregation.species_flux(seg, Dif, n_plane, ufl.grad(f[i])))
+        return {"u": u, "p": p, "f": f, "L": L, "gdot": gdot, "I": I, "mu": mu, "phi": phi,
+                "rho_mix": rho_mix, "rho_b": phi * rho_mix, "tau": tau, "sigma": sigma,
+                "fluxes": fluxes, "u_plane": ufl.as_vector([u[1], u[2]])}
+
+    def _residual(self) -> ufl.Form:
+        """Momentum + continuity + species residual of the BDF-q step."""
+        cl = self.closures(self.w)
+        parts_n, parts_nm1 = ufl.split(self.w_n), ufl.split(self.w_nm1)
+        a0, a1, a2 = self.alpha
+        tests = ufl.TestFunctions(self.W)
+        w_u, q = tests[0], tests[1]
+        g = ufl.as_vector([self.par["sin"], -self.par["cos"], 0.0])
+        u_t = a0 * cl["u"] + a1 * parts_n[0] + a2 * parts_nm1[0]
+        acc = u_t + convective_acceleration(cl["L"], cl["u"])
+        grad_w = kinematics.velocity_gradient(w_u, MESH_AXES, VELOCITY_AXES)
+        F = momentum_residual(cl["rho_b"], acc, g, w_u, cl["sigma"], grad_w, self.dx)
+        F += continuity_residual(cl["L"], q, self.dx)
+        if self.N > 1:
+            w_f = tests[2]
+            for i in range(self.N - 1):
+                f_t = a0 * cl["f"][i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
+                F += species_residual(f_t, cl["f"][i], w_f[i], cl["fluxes"][i], cl["u_plane"],
+                                      self.dx)
+        return F
+
+    def _boundary_conditions(self, top: np.ndarray) -> list[fem.DirichletBC]:
+        """No slip at the base, u_y = 0 on the lid, u_z = 0 on free-slip side walls."""
+        fdim = self.msh.topology.dim - 1
+        base = mesh.locate_entities_boundary(self.msh, fdim, lambda x: np.isclose(x[0], 0.0))
+        Vu = self.W.sub(0)
+        V0, _ = Vu.collapse()
+        bcs = [fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological((Vu, V0), fdim,
+                                                                                base), Vu)]
+
+        def component(c: int, facets: np.ndarray) -> fem.DirichletBC:
+            sub = Vu.sub(c)
+            Vc, _ = sub.collapse()
+            dofs = fem.locate_dofs_topological((sub, Vc), fdim, facets)
+            return fem.dirichletbc(fem.Function(Vc), dofs, sub)
+
+        bcs.append(component(1, top))
+        if self.cfg["domain.sides"] == "free-slip":
+            sides = mesh.locate_entities_boundary(
+                self.msh, fdim, lambda x: np.isclose(x[1], 0.0) | np.isclose(x[1], self.width))
+            bcs.append(component(2, sides))
+        return bcs
+
+    def _build_solver(self, nu: dict) -> None:
+        """One SNES on the periodic (reduced) space with the lid-pressure multiplier."""
+        dirs = [(1, 0.0, self.width)] if self.cfg["domain.sides"] == "periodic" else []
+        self.pm = PeriodicMap(self.W, dirs)
+        opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
+                "snes_atol": nu["snes_atol"], "snes_rtol": nu["snes_rtol"], "snes_stol": 1e-12,
+                "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
+                "snes_divergence_tolerance": -1, "ksp_type": "preonly", "pc_type": "lu",
+                "pc_factor_mat_solver_type": "mumps"}
+        if not PETSc.Sys().hasExternalPackage("mumps"):
+            opts.update(lu_options(self.comm))
+        q = ufl.TestFunctions(self.W)[1]
+        self.problem = PeriodicNonlinearProblem(
+            self.F, self.w, self.bcs, self.pm, petsc_options_prefix=self.prefix,
+            petsc_options=opts, multiplier=q * self.ds_top)
+        self.snes = self.problem.solver
+
+    # ------------------------------------------------------------------ stepper interface
+    def set_height(self, h: float) -> None:
+        """Rescale the mesh to [0, h] in y keeping nodal values (the paper's h update)."""
+        self.msh.geometry.x[:, 0] = self._x_ref * (h / self.h_ref)
+        self.h = h
+
+    def solve(self) -> tuple[int, int, int]:
+        """One Newton solve from the current ``w``; (reason, Newton its, linear its)."""
+        self.problem.solve()
+        s = self.snes
+        return s.getConvergedReason(), s.getIterationNumber(), s.getLinearSolveIterations()
+
+    def set_initial_state(self, cfg: Config) -> float:
+        """Rest (or Bagnold u_x), lithostatic p, f_i(y - eta(z)) with the perturbation eta;
+        returns the initial layer height."""
+        h = cfg["chute.h_min"]
+        if cfg["mixture.initial_velocity"] == "bagnold" and \
+                cfg["numerics.layer_height"] == "dilatant":
+            _, phi, _ = initial.steady_state(cfg)
+            h = cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi
+        self.set_height(h)
+        arr = self.w.x.array
+        Vu, mu = self.W.sub(0).collapse()
+        fu = fem.Function(Vu)
+        if cfg["mixture.initial_velocity"] == "bagnold":
+            fu.interpolate(lambda x: np.vstack([initial.bagnold_velocity(cfg, x[0], h),
+                                                0 * x[0], 0 * x[0]]))
+        arr[mu] = fu.x.array
+        comp = np.asarray(cfg["mixture.composition"])
+        rho = 6.0 / math.pi * float(np.dot(comp, self.masses))
+        a0 = float(rheology.anisotropy(0.0, cfg["rheology.anisotropy"],
+                                       cfg["rheology.a_constant"]))
+        c = (1 - a0 * self.tan) * math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho
+        Vp, mp = self.W.sub(1).collapse()
+        fp = fem.Function(Vp)
+        fp.interpolate(lambda x: c * (h - x[0]))
+        arr[mp] = fp.x.array
+        if self.N > 1:
+            Vf, mf = self.W.sub(2).collapse()
+            ff = fem.Function(Vf)
+            eta = lambda z: initial.interface_displacement(cfg, z)
+            ff.interpolate(lambda x: initial.concentrations(
+                cfg, np.clip(x[0] - eta(x[1]), 0.0, h), h)[:-1])
+            arr[mf] = ff.x.array
+        self.w.x.scatter_forward()
+        return h
+
+    # ------------------------------------------------------------------ diagnostics
+    def _build_diagnostics(self) -> None:
+        """Scalar forms, width-averaged profile machinery and the XDMF output functions."""
+        cl = self.closures(self.w_tmp)
+        self._cl_out = cl
+        dx = self.dx
+        y, z = ufl.SpatialCoordinate(self.msh)
+        up2 = cl["u"][1] ** 2 + cl["u"][2] ** 2
+        forms = {"area": 1.0 * dx, "ux": cl["u"][0] * dx, "phi": cl["phi"] * dx,
+                 "illposed": self.illposed_indicator(cl["I"]) * dx,
+                 "ke": 0.5 * cl["rho_b"] * up2 * dx, "up2": up2 * dx,
+                 "ux_top": cl["u"][0] * self.ds_top}
+        for name, fi in zip(self.cfg.names, cl["f"], strict=True):
+            forms[f"m0_{name}"] = cl["phi"] * fi * dx
+            forms[f"m1_{name}"] = y * cl["phi"] * fi * dx
+            forms[f"f_{name}"] = fi * dx
+            for n in (1, 2):
+                arg = 2.0 * math.pi * n * z / self.width
+                forms[f"c{n}_{name}"] = fi * ufl.cos(arg) * dx
+                forms[f"s{n}_{name}"] = fi * ufl.sin(arg) * dx
+        self._keys = list(forms)
+        self._scalar_forms = [fem.form(F) for F in forms.values()]
+        self._build_profiles(cl)
+        V1v = fem.functionspace(self.msh, ("Lagrange", 1, (3,)))
+        V1 = fem.functionspace(self.msh, ("Lagrange", 1))
+        pts = V1.element.interpolation_points
+        xd = {"u": (V1v, cl["u"]), "p": (V1, cl["p"]), "I": (V1, cl["I"]),
+              "phi": (V1, cl["phi"])}
+        for name, fi in zip(self.cfg.names, cl["f"], strict=True):
+            xd[f"f_{name}"] = (V1, fi)
+        self.out_funcs = {n: fem.Function(V, name=n) for n, (V, _) in xd.items()}
+        self._xdmf_exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, (_, e) in xd.items()}
+
+    def _build_profiles(self, cl: dict) -> None:
+        """Width averages on the Q1 nodes: y levels, trapezoid weights in z, gathered once."""
+        self.V1 = V1 = fem.functionspace(self.msh, ("Lagrange", 1))
+        pts = V1.element.interpolation_points
+        fields = {"v_x": cl["u"][0], "P": cl["p"], "tau": cl["tau"][0, 1], "I": cl["I"],
+                  "phi": cl["phi"], "rho_mix": cl["rho_mix"]}
+        for name, fi in zip(self.cfg.names, cl["f"], strict=True):
+            fields[f"f_{name}"] = fi
+        self._prof_funcs = {n: fem.Function(V1) for n in fields}
+        self._exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, e in fields.items()}
+        n_owned = V1.dofmap.index_map.size_local
+        self._n_owned = n_owned
+        X = V1.tabulate_dof_coordinates()[:n_owned]
+        allX = self.comm.gather(X[:, :2].copy(), root=0)
+        self._bins = self._weights = self.xi = None
+        if self.comm.rank == 0:
+            X = np.concatenate(allX)
+            key = np.round(X[:, 0] / self.h_ref, 9)
+            self.xi, self._bins = np.unique(key, return_inverse=True)
+            zedge = np.isclose(X[:, 1], 0.0) | np.isclose(X[:, 1], self.width)
+            self._weights = np.where(zedge, 0.5, 1.0)
+            self._wsum = np.bincount(self._bins, self._weights)
+        top = np.flatnonzero(np.isclose(V1.tabulate_dof_coordinates()[:n_owned, 0], self.h_ref))
+        self._top = top
+
+    def diagnostic_columns(self) -> list[str]:
+        """The diagnostics.csv columns filled by :meth:`scalars`."""
+        names = self.cfg.names
+        cols = ["h", "v_avg", "v_surface", "phi_avg", "illposed_fraction", "ke_plane",
+                "v_rms_plane", "umax_plane", "f_min", "f_max"]
+        cols += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
+        return cols + [f"amp_{n}_{m}" for n in names for m in (1, 2)]
+
+    def _integrals(self) -> dict[str, float]:
+        vals = np.array([fem.assemble_scalar(F) for F in self._scalar_forms], dtype=float)
+        glob = np.empty_like(vals)
+        self.comm.Allreduce(vals, glob, op=MPI.SUM)
+        return dict(zip(self._keys, glob, strict=True))
+
+    def mean_packing_fraction(self, state: np.ndarray) -> float:
+        """<phi> = int phi dA / (h W) of a state (collective)."""
+        self.w_tmp.x.array[:] = state
+        v = self._integrals()
+        return float(v["phi"] / v["area"])
+
+    def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
+        """Width-averaged 1D columns plus the in-plane flow and mode amplitudes (``w_tmp``)."""
+        if state is not None:
+            self.w_tmp.x.array[:] = state
+        v = self._integrals()
+        area = v["area"]
+        out = {"h": self.h, "v_avg": v["ux"] / area, "v_surface": v["ux_top"] / self.width,
+               "phi_avg": v["phi"] / area, "illposed_fraction": v["illposed"] / area,
+               "ke_plane": v["ke"], "v_rms_plane": math.sqrt(max(v["up2"], 0.0) / area)}
+        arr = self.w_tmp.x.array
+        up = arr[self.idx_u].reshape(-1, 3)[:, 1:]
+        out["umax_plane"] = self.comm.allreduce(
+            float(np.sqrt((up**2).sum(axis=1)).max(initial=0.0)), op=MPI.MAX)
+        b = self.bounds(arr)
+        out["f_min"], out["f_max"] = b if b is not None else (1.0, 1.0)
+        for name in self.cfg.names:
+            m0, m1 = v[f"m0_{name}"], v[f"m1_{name}"]
+            out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
+            out[f"mean_f_{name}"] = v[f"f_{name}"] / area
+            for n in (1, 2):
+                out[f"amp_{name}_{n}"] = 2.0 / area * math.hypot(v[f"c{n}_{name}"],
+                                                                 v[f"s{n}_{name}"])
+        return out
+
+    def profiles(self, state: np.ndarray | None = None,
+                 fields: list[str] | None = None) -> dict[str, np.ndarray] | None:
+        """Width-averaged profiles at the Q1 node levels (trapezoid in z), plus y; on rank 0
+        (None elsewhere). Collective."""
+        if state is not None:
+            self.w_tmp.x.array[:] = state
+        data = {}
+        for n, e in self._exprs.items():
+            if fields is not None and n not in fields:
+                continue
+            fn = self._prof_funcs[n]
+            fn.interpolate(e)
+            data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)
+        if self.comm.rank != 0:
+            return None
+        res = {n: np.bincount(self._bins, self._weights * np.concatenate(v)) / self._wsum
+               for n, v in data.items()}
+        res["y"] = self.xi * self.h
+        return res
+
+    def xdmf_fields(self) -> list[fem.Function]:
+        """u (3 components), p, I, phi and f_i on the Q1 nodes, evaluated on ``w_tmp``."""
+        for name, fn in self.out_funcs.items():
+            fn.interpolate(self._xdmf_exprs[name])
+        return list(self.out_funcs.values())

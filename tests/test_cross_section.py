@@ -1,0 +1,120 @@
+"""The 2D (y-z) cross-section: the z-invariant section is the 1D column, species are
+conserved, a light-near-base layer overturns (in-plane energy grows exponentially) while a
+heavy-near-base one does not, and 2 ranks give the serial result."""
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+
+from feseg.params import ConfigError, load_config
+from feseg.run import simulate
+
+
+def _case(kind: str = "cross-section", **over) -> dict:
+    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                       "composition": [0.5, 0.5]},
+           "domain": {"kind": kind},
+           "numerics": {"cells": 12, "cells_z": 2, "t_end": 25.0},
+           "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
+                      "xdmf_every": 1e9, "checkpoint_every": 1e9}}
+    for key, v in over.items():
+        sec, k = key.split("__")
+        cfg[sec][k] = v
+    return cfg
+
+
+def test_z_invariant_section_is_the_column():
+    """Same closures, same mesh in y: over t = 0..25 (the flow starts from rest) h, v_avg and
+    y_com agree to 1e-4 relative (measured 1.2e-5, 4.5e-5, 2e-6). The difference is that of two
+    discretisations of the same equations (p in Q1 from the saddle point against sigma_yy in P2
+    by least squares): at t = 100 it is 1.5e-3 in v_avg on 12 cells and 6e-4 on 48."""
+    col = simulate(load_config(_case("column")), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="zinv_col_")
+    sec = simulate(load_config(_case()), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="zinv_sec_")
+    for a, b in zip(col.rows, sec.rows, strict=True):
+        for key in ("h", "v_avg", "ycom_light", "ycom_heavy"):
+            assert b[key] == pytest.approx(a[key], rel=1e-4, abs=1e-12), (a["t"], key)
+    # the state stays z-invariant: every field (u_x, u_y, u_z, p, f) is the same at every node
+    # of a y level, and u_z vanishes. (u_y does not: Taylor-Hood keeps div u = 0 only weakly, and
+    # the y momentum left over by the Q1 pressure drives a z-invariant u_y of 3.4e-6 at t = 25,
+    # against segregation velocities of ~1e-2.)
+    m = sec.model
+    arr = m.w.x.array
+    for sub, ncomp in ((0, 3), (1, 1), (2, 1)):
+        V, idx = m.W.sub(sub).collapse()
+        y = np.round(V.tabulate_dof_coordinates()[:, 0], 9)
+        vals = arr[np.asarray(idx)].reshape(y.size, -1)
+        for level in np.unique(y):
+            assert np.ptp(vals[y == level], axis=0).max() < 1e-10, (sub, level)
+    u = arr[m.idx_u].reshape(-1, 3)
+    assert np.abs(u[:, 2]).max() < 1e-12 and np.abs(u[:, 1]).max() < 1e-5
+
+
+def _overturn(initial: str, prefix: str, comm=MPI.COMM_WORLD, t_end: float = 100.0):
+    cfg = _case(numerics__cells=12, numerics__cells_z=10, numerics__t_end=t_end,
+                output__every=10.0)
+    cfg["mixture"]["initial"] = initial
+    cfg["mixture"]["interface_width"] = 2.0  # resolved by the 2 d cells (0.5 d is not)
+    cfg["mixture"]["perturbation"] = {"amplitude": 0.5, "mode": 1}
+    return simulate(load_config(cfg), None, comm=comm, progress=False, prefix=prefix)
+
+
+@pytest.mark.slow
+def test_light_near_base_overturns_and_heavy_near_base_does_not():
+    """A mode-1 displacement of the interface: for heavy over light the in-plane kinetic energy
+    and the mode amplitude grow exponentially once the flow has developed; for light over heavy
+    they decay. Species inventories stay constant to round-off in both."""
+    lnb = _overturn("light-near-base", "ovt_lnb_")
+    hnb = _overturn("heavy-near-base", "ovt_hnb_")
+    t = np.array([r["t"] for r in lnb.rows])
+    ke = np.array([r["ke_plane"] for r in lnb.rows])
+    amp = np.array([r["amp_light_1"] for r in lnb.rows])
+    late = t >= 50
+    rate = np.polyfit(t[late], np.log(ke[late]), 1)[0]
+    assert rate > 0.02  # measured 0.044: the energy e-folds in ~23 time units
+    assert np.all(np.diff(np.log(ke[late])) > 0)
+    assert amp[-1] > 2 * amp[0]
+    assert np.all(np.diff(amp[t >= 10]) > 0)
+    # light over heavy: the displaced interface relaxes (measured amplitude 0.0207 -> 0.0051 by
+    # t = 100) and the in-plane energy, once the flow has developed, decays
+    ke_h = np.array([r["ke_plane"] for r in hnb.rows])
+    amp_h = np.array([r["amp_light_1"] for r in hnb.rows])
+    assert np.all(np.diff(amp_h[t >= 10]) < 0) and amp_h[-1] < 0.5 * amp_h[0]
+    assert np.all(np.diff(ke_h[t >= 50]) < 0)
+    for res in (lnb, hnb):
+        for name in ("light", "heavy"):
+            m = np.array([r[f"mean_f_{name}"] for r in res.rows])
+            np.testing.assert_allclose(m, m[0], rtol=1e-10, atol=0)
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="compares 2 ranks with 1")
+def test_two_ranks_give_the_serial_result():
+    world = MPI.COMM_WORLD
+    ref = _overturn("light-near-base", "ovt_ser_", MPI.COMM_SELF, 60.0).rows \
+        if world.rank == 0 else None
+    par = _overturn("light-near-base", "ovt_par_", world, 60.0).rows
+    if world.rank == 0:
+        assert len(par) == len(ref)
+        for a, b in zip(ref, par, strict=True):
+            for key in ("h", "v_avg", "ycom_light", "ke_plane", "amp_light_1", "steps"):
+                assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+
+
+@pytest.mark.parametrize("key,value", [
+    ("domain.kind", "slab"), ("domain.sides", "open"), ("domain.width", 0.0),
+    ("numerics.cells_z", 1), ("mixture.perturbation.mode", -1),
+    ("mixture.perturbation.amplitude", 10.0), ("mixture.perturbation.colour", 1),
+])
+def test_bad_cross_section_input_names_the_key(key, value):
+    cfg = _case()
+    sec, rest = key.split(".", 1)
+    if "." in rest:
+        cfg[sec].setdefault("perturbation", {})[rest.split(".")[1]] = value
+    else:
+        cfg[sec][rest] = value
+    with pytest.raises(ConfigError) as e:
+        load_config(cfg)
+    assert e.value.key == key
