@@ -42,7 +42,7 @@ def test_z_invariant_section_is_the_column():
     # against segregation velocities of ~1e-2.)
     m = sec.model
     arr = m.w.x.array
-    for sub, ncomp in ((0, 3), (1, 1), (2, 1)):
+    for sub in (0, 1, 2):
         V, idx = m.W.sub(sub).collapse()
         y = np.round(V.tabulate_dof_coordinates()[:, 0], 9)
         vals = arr[np.asarray(idx)].reshape(y.size, -1)
