@@ -49,6 +49,7 @@ from feseg.forms import (
     convective_acceleration,
     momentum_residual,
     species_residual,
+    supg_residual,
 )
 from feseg.params import Config
 from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem, lu_options
@@ -108,9 +109,9 @@ class CrossSectionModel(SteppedModelMixin):
         self.w_n, self.w_nm1, self.w_tmp = (fem.Function(self.W) for _ in range(3))
         self.one = fem.Constant(self.msh, PETSc.ScalarType(1.0))
         self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
-        self.idx_u = np.asarray(self.W.sub(0).collapse()[1])
-        self.idx_p = np.asarray(self.W.sub(1).collapse()[1])
-        self.idx_f = np.asarray(self.W.sub(2).collapse()[1]) if self.N > 1 else None
+        self.idx_u = np.asarray(self.W.sub(0).collapse()[1]).ravel()
+        self.idx_p = np.asarray(self.W.sub(1).collapse()[1]).ravel()
+        self.idx_f = np.asarray(self.W.sub(2).collapse()[1]).ravel() if self.N > 1 else None
         self.par, self.mass_c, self.I_window = model_constants(self.msh, cfg)
         self.tan = math.tan(cfg.theta)
         fdim = self.msh.topology.dim - 1
@@ -119,6 +120,7 @@ class CrossSectionModel(SteppedModelMixin):
         tags = mesh.meshtags(self.msh, fdim, np.sort(top), np.full(top.size, 2, dtype=np.int32))
         self.ds_top = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=2)
         self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
+        self.stabilised = cfg["numerics.stabilisation"] in ("auto", "supg")
         self.F = self._residual()
         self.bcs = self._boundary_conditions(top)
         self._build_solver(nu)
@@ -151,13 +153,16 @@ class CrossSectionModel(SteppedModelMixin):
         inv_eta = segregation.inverse_viscosity(gdot, mu, P, k["pressure_floor"])
         Dif = segregation.diffusivity(gdot, k["b"])
         n_plane = ufl.as_vector([1.0, 0.0])  # e_y in the mesh axes (y, z)
-        fluxes = []
+        fluxes, speeds = [], []
         for i in range(self.N - 1):
             seg = segregation.segregation_flux(i, f, self.mass_c, inv_eta, k["cos"], k["c"])
             fluxes.append(segregation.species_flux(seg, Dif, n_plane, ufl.grad(f[i])))
+            speeds.append(segregation.segregation_velocity(i, f, self.mass_c, inv_eta,
+                                                           k["cos"], k["c"]))
         return {"u": u, "p": p, "f": f, "L": L, "gdot": gdot, "I": I, "mu": mu, "phi": phi,
                 "rho_mix": rho_mix, "rho_b": phi * rho_mix, "tau": tau, "sigma": sigma,
-                "fluxes": fluxes, "u_plane": ufl.as_vector([u[1], u[2]])}
+                "fluxes": fluxes, "speeds": speeds, "D": Dif,
+                "u_plane": ufl.as_vector([u[1], u[2]])}
 
     def _residual(self) -> ufl.Form:
         """Momentum + continuity + species residual of the BDF-q step."""
@@ -178,6 +183,11 @@ class CrossSectionModel(SteppedModelMixin):
                 f_t = a0 * cl["f"][i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
                 F += species_residual(f_t, cl["f"][i], w_f[i], cl["fluxes"][i], cl["u_plane"],
                                       self.dx)
+                if self.stabilised:
+                    a_i = cl["u_plane"] + cl["speeds"][i] * ufl.as_vector([1.0, 0.0])
+                    total = cl["u_plane"] * cl["f"][i] + cl["fluxes"][i]
+                    h = ufl.CellDiameter(self.msh) / self.k
+                    F += supg_residual(f_t, total, a_i, cl["D"], w_f[i], 2.0 * a0, h, self.dx)
         return F
 
     def _boundary_conditions(self, top: np.ndarray) -> list[fem.DirichletBC]:

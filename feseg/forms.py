@@ -62,3 +62,18 @@ def cauchy_stress(p: Any, tau: Any, beta: Any, normal3: Any) -> Any:
 def convective_acceleration(L: Any, u3: Any) -> Any:
     """(u . grad) u = L u for the 3x3 velocity gradient L (derivatives off the mesh are 0)."""
     return L * u3
+
+
+def supg_residual(f_t: Any, total_flux: Any, velocity: Any, D: Any, w: Any, rate: Any,
+                  h: Any, dx: Any) -> Any:
+    """SUPG term int tau (a . grad w) R dx of the species equation (Brooks & Hughes 1982).
+
+    R = df/dt + div(u f + J) is the strong residual (zero for the exact solution, so the term is
+    consistent), a = u + v_i e_n the velocity of the species (mixture plus segregation), and
+    tau = (rate^2 + (2|a|/h)^2 + 9 (4 D / h^2)^2)^(-1/2) with ``rate`` = 2/dt (the BDF weight)
+    and h the element length over the degree.
+    """
+    R = f_t + ufl.div(total_flux)
+    amag = ufl.sqrt(ufl.dot(velocity, velocity) + 1e-30)
+    tau = 1.0 / ufl.sqrt(rate**2 + (2.0 * amag / h) ** 2 + 9.0 * (4.0 * D / h**2) ** 2)
+    return tau * ufl.dot(velocity, ufl.grad(w)) * R * dx

@@ -71,6 +71,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "bounds_tolerance": 1.0e-3,
         "max_rejections": 12,
         "layer_height": "dilatant",
+        "stabilisation": "auto",
         "h_rtol": 1.0e-6,
         "surface_grading": 0.0,
         "snes_atol": 1.0e-10,
@@ -95,6 +96,7 @@ _CHOICES = {
     "rheology.regularisation": ("none", "barker-gray-2017"),
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
+    "numerics.stabilisation": ("auto", "none", "supg"),
 }
 INITIAL_KINDS = ("mixed", "heavy-near-base", "light-near-base")
 
@@ -341,6 +343,7 @@ def validate(raw: dict) -> Config:
     num("numerics.max_rejections", 1, 1000, integer=True)
     choice("numerics.layer_height")
     num("numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
+    choice("numerics.stabilisation")
     if nu["dt_min"] >= nu["dt"]:
         raise ConfigError("numerics.dt_min", f"must be below numerics.dt = {nu['dt']:g}")
     if nu["dt_min"] > nu["dt_max"]:

@@ -272,6 +272,7 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
     t = hist.newest.t
     next_ck = (math.floor(t / ce + 1e-9) + 1) * ce
     consecutive = 0
+    bounds_cuts: list[float] = []  # violations of consecutive bounds rejections
     while t < t_end - 1e-9:
         dt = min(dt, nu["dt_max"], t_end - t)
         if t_end - (t + dt) < 1e-3 * dt:
@@ -283,12 +284,14 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         if on_attempt is not None:
             on_attempt(t, dt, a)
         if a.why is not None:
+            bounds_cuts = [*bounds_cuts, a.violation] if a.why.startswith("f outside") else []
+            _spatial_undershoot(bounds_cuts, t, dt)
             dt = _rejected(a, t, dt, q, stepper, stats, consecutive + 1, nu, comm)
             consecutive += 1
             if stop.requested():
                 _interrupt(write_checkpoint, t, dt, comm)
             continue
-        consecutive = 0
+        consecutive, bounds_cuts = 0, []
         stats.steps += 1
         rec.last_dt = dt
         hist.push(a.state)
@@ -305,6 +308,18 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         if stop_after_steps is not None and stats.steps >= stop_after_steps:
             break
     return dt
+
+
+def _spatial_undershoot(violations: list[float], t: float, dt: float) -> None:
+    """Stop when cutting dt does not cure a bounds violation: after three bounds rejections in
+    a row (dt / 64) whose violation shrank by less than 10 %, the overshoot is spatial (an
+    under-resolved front), and smaller steps would only stall the run."""
+    if len(violations) >= 3 and violations[-1] > 0.9 * violations[-3]:
+        raise SimulationError(
+            f"at t = {t:.6g} f stays outside [0, 1] by {violations[-1]:.3g} whatever the step "
+            f"(three cuts to dt = {dt:.3g} did not reduce it): a front is under-resolved in space. "
+            "Refine the mesh (numerics.cells, numerics.cells_z), widen "
+            "mixture.interface_width, or raise numerics.bounds_tolerance")
 
 
 def _rejected(a: Attempt, t: float, dt: float, q: int, stepper: Stepper, stats: RunStats,

@@ -55,6 +55,15 @@ def segregation_flux(
     return -g_normal * inv_viscosity * fi * s / (c * math.pi * d)
 
 
+def segregation_velocity(i: int, f: Sequence[Any], masses: Sequence[float], inv_viscosity: Any,
+                         g_normal: float, c: float, d: float = 1.0, delta: float = 1e-9) -> Any:
+    """v_i = -(g cos(theta) / (c pi eta d)) sum_j (m_i - m_j) f_j^+ (along e_n): the speed that
+    carries species i, for stabilisation (the flux is f_i^+ v_i)."""
+    s = sum((masses[i] - mj) * positive_part(fj, delta)
+            for j, (mj, fj) in enumerate(zip(masses, f, strict=True)) if j != i)
+    return -g_normal * inv_viscosity * s / (c * math.pi * d)
+
+
 def diffusivity(shear_rate: Any, b: float, d: float = 1.0) -> Any:
     """D = b gdot d^2."""
     return b * shear_rate * d**2
@@ -87,5 +96,6 @@ __all__ = [
     "mixture_mass",
     "positive_part",
     "segregation_flux",
+    "segregation_velocity",
     "species_flux",
 ]

@@ -105,6 +105,7 @@ class Attempt:
     its: int
     lits: int
     h_iterations: int
+    violation: float = 0.0  # how far f left [0, 1] (0 inside)
 
 
 class Stepper:
@@ -136,7 +137,7 @@ class Stepper:
         h = pred.h if nu["layer_height"] == "dilatant" else hist.newest.h
         reason, its, lits, k, h = self._solve_with_height(h)
         new = m.w.x.array.copy()
-        why = self._judge(reason, its, k, new)
+        why, violation = self._judge(reason, its, k, new)
         err, estimated = 0.0, False
         if why is None and self.adaptive and len(hist.states) >= q + 1:
             estimated = True
@@ -148,7 +149,7 @@ class Stepper:
         if why is not None:
             m.set_height(hist.newest.h)
         return Attempt(State(t_new, new, h) if why is None else None, why, err, estimated,
-                       its, lits, k)
+                       its, lits, k, violation)
 
     def _solve_with_height(self, h: float) -> tuple[int, int, int, int, float]:
         """Newton solves at grid heights h_k -> H(u(h_k)) until |H - h| <= h_rtol h.
@@ -172,20 +173,23 @@ class Stepper:
             h = h_impl
         return reason, its, lits, -1, h
 
-    def _judge(self, reason: int, its: int, h_iterations: int, new: np.ndarray) -> str | None:
-        """Why the solved state cannot be accepted (None if it can, before the error test)."""
+    def _judge(self, reason: int, its: int, h_iterations: int,
+               new: np.ndarray) -> tuple[str | None, float]:
+        """(why the solved state cannot be accepted or None, how far f leaves [0, 1])."""
         m, tol = self.model, self.nu["bounds_tolerance"]
         if reason <= 0 or not m.is_finite(new):
-            return f"SNES {self.reason_name(reason)} after {its} its"
+            return f"SNES {self.reason_name(reason)} after {its} its", 0.0
         if h_iterations < 0:
-            return f"layer height not converged in {H_ITER_MAX} iterations"
+            return f"layer height not converged in {H_ITER_MAX} iterations", 0.0
         b = m.bounds(new)
         if b is not None:
             lo, hi = b
-            if lo < -tol or hi > 1 + tol:
+            violation = max(-lo, hi - 1.0, 0.0)
+            if violation > tol:
                 return (f"f outside [0, 1] by more than numerics.bounds_tolerance = {tol:g} "
-                        f"(min {lo:.6g}, max {hi:.6g})")
-        return None
+                        f"(min {lo:.6g}, max {hi:.6g})"), violation
+            return None, violation
+        return None, 0.0
 
     def dt_after_rejection(self, a: Attempt, dt: float, q: int) -> float:
         """dt from the controller after an error rejection, else dt / 4."""

@@ -70,3 +70,17 @@ def test_progress_and_rejection_lines(binary, capfd, caplog):
         assert len(rejected) == res.stats.rejected > 0
     else:
         assert "wall =" not in err and not rejected
+
+
+def test_a_spatial_undershoot_stops_at_once_instead_of_stalling(binary):
+    """A step interface on P1 overshoots [0, 1] in space (docs/stability-1d.md): the run stops
+    after three bounds cuts with a message that says so, not after dt has fallen to dt_min."""
+    from feseg.params import load_config
+    from feseg.run import SimulationError, simulate
+
+    cfg = load_config(binary, ["mixture.initial=heavy-near-base", "mixture.interface_width=0",
+                               "numerics.degree=1", "numerics.cells=50",
+                               "numerics.bounds_tolerance=1e-3", "numerics.t_end=200"])
+    with pytest.raises(SimulationError, match="whatever the step") as e:
+        simulate(cfg, None, progress=False, prefix="spatial_")
+    assert "under-resolved" in str(e.value) and "numerics.cells" in str(e.value)
