@@ -35,7 +35,16 @@ import numpy as np
 
 from feseg import analytic
 from feseg.params import Config, load_config
-from feseg.plotting import plot_run, velocity_peak
+from feseg.plotting import (
+    T_LABEL,
+    V_AVG_LABEL,
+    Y_LABEL,
+    YCOM_LABEL,
+    concentration_label,
+    plot_run,
+    spacetime_map,
+    velocity_peak,
+)
 from feseg.run import UnstableStratificationWarning, simulate
 
 DEMO_DIR = Path(__file__).resolve().parent
@@ -294,11 +303,6 @@ def spacetime(case: Case, name: str):
         return st["t"][()], st["h"][()], st["xi"][()], st[f"f_{name}"][()]
 
 
-def _edges(x: np.ndarray) -> np.ndarray:
-    """Cell edges around sorted centres: the midpoints, and the end points themselves."""
-    return np.concatenate([x[:1], 0.5 * (x[1:] + x[:-1]), x[-1:]])
-
-
 def case_figure(case: Case, path: Path, paper_marks: list[tuple] = (),
                 maps: list[str] | None = None) -> Path:
     """(a) f(y, t) maps (the lightest species by default), then y_com(t) and v_avg(t).
@@ -306,25 +310,23 @@ def case_figure(case: Case, path: Path, paper_marks: list[tuple] = (),
     As in the paper's colour maps, y is the height (y = xi h(t)); white is above the surface.
     ``paper_marks``: (panel, t, value, label) markers of what the paper reports, panel "ycom"
     or "v"; drawn as black diamonds. Steady values (t = T_STEADY) are drawn as short dotted
-    lines at the right edge of the y_com panel and the exact steady state as crosses.
+    lines at the right edge of the y_com panel and the exact steady state as crosses. The
+    legends sit below their panels, where they cannot cover a curve. Labels, colour map and
+    map drawing are those of ``feseg plot`` (:mod:`feseg.plotting`).
     """
     plt = pyplot()
     maps = maps or [case.by_density()[0]]
     n_pan = len(maps) + 2
-    fig, axes = plt.subplots(1, n_pan, figsize=(4.35 * n_pan, 3.6), layout="constrained")
+    fig, axes = plt.subplots(1, n_pan, figsize=(4.35 * n_pan, 4.6), layout="constrained")
     letters = "abcdefgh"
     for k, name in enumerate(maps):
         t, h, xi, f = spacetime(case, name)
         ax = axes[k]
-        t_e = _edges(t)
-        tt = np.broadcast_to(t_e[:, None], (t_e.size, xi.size + 1))
-        yy = _edges(xi)[None, :] * np.interp(t_e, t, h)[:, None]
-        mesh = ax.pcolormesh(tt, yy, f, shading="flat", cmap="inferno", vmin=0, vmax=1,
-                             rasterized=True)
+        mesh = spacetime_map(ax, t, h, xi, f)
         ax.set_ylim(0, 1.02 * float(h.max()))
-        ax.set_xlabel(r"$t\ /\ \sqrt{d/g}$")
-        ax.set_ylabel(r"$y\ /\ d$")
-        fig.colorbar(mesh, ax=ax, label=f"$f$ ({name})", pad=0.01)
+        ax.set_xlabel(T_LABEL)
+        ax.set_ylabel(Y_LABEL)
+        fig.colorbar(mesh, ax=ax, label=concentration_label(name, case.names), pad=0.01)
         ax.set_title(f"({letters[k]}) concentration of {name}", fontsize="medium")
     ax_y, ax_v = axes[len(maps)], axes[len(maps) + 1]
     ax = ax_y
@@ -343,8 +345,8 @@ def case_figure(case: Case, path: Path, paper_marks: list[tuple] = (),
         ax.plot([], [], "kx", label="exact steady")
     ax.plot(case.t, case.cols["h"], color="0.6", lw=0.8, ls="--", label="h")
     ax.set_ylim(0, 1.05 * float(case.cols["h"].max()))
-    ax.set_xlabel(r"$t\ /\ \sqrt{d/g}$")
-    ax.set_ylabel(r"$y_{\mathrm{com}}\ /\ d$")
+    ax.set_xlabel(T_LABEL)
+    ax.set_ylabel(YCOM_LABEL)
     ax.set_title(f"({letters[len(maps)]}) centres of mass", fontsize="medium")
     ax = ax_v
     ax.plot(case.t, case.cols["v_avg"], color="C0", label=r"$v_{\mathrm{avg}}$")
@@ -355,8 +357,8 @@ def case_figure(case: Case, path: Path, paper_marks: list[tuple] = (),
         vs = case.steady["v_avg"]
         ax.plot([0.93 * tmax, tmax], [vs, vs], "k:", lw=2, label=f"steady {vs:.3g}")
     ax.set_ylim(0, 1.1 * float(np.nanmax(case.cols["v_avg"])))
-    ax.set_xlabel(r"$t\ /\ \sqrt{d/g}$")
-    ax.set_ylabel(r"$v_{\mathrm{avg}}\ /\ \sqrt{gd}$")
+    ax.set_xlabel(T_LABEL)
+    ax.set_ylabel(V_AVG_LABEL)
     ax.set_title(f"({letters[len(maps) + 1]}) depth-averaged velocity", fontsize="medium")
     for panel, tm, val, label in paper_marks:
         a = ax_y if panel == "ycom" else ax_v
@@ -367,12 +369,19 @@ def case_figure(case: Case, path: Path, paper_marks: list[tuple] = (),
         a.plot([], [], "D", mfc="none", mec="k", label="paper (text)")
     for a in (ax_y, ax_v):
         a.grid(alpha=0.3)
-        a.legend(fontsize="x-small", loc="best")
         a.set_xlim(0, tmax)
+        legend_below(a)
     fig.suptitle(case.title, fontsize="medium")
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
+
+
+def legend_below(ax, ncol: int = 3):
+    """The legend of ``ax`` under its x label, in ``ncol`` columns (constrained layout makes
+    room for it): outside the axes, so that it never covers a curve."""
+    return ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.2),
+                     ncol=ncol, frameon=False, borderaxespad=0.0)
 
 
 # ----------------------------------------------------------------------------- checks

@@ -55,6 +55,8 @@ import shutil
 import casetools as ct
 import numpy as np
 
+from feseg import plotting
+
 root = ct.output_root("demo_binary")
 checks = ct.Checks("binary")
 T_PAPER = 6000.0
@@ -201,7 +203,8 @@ miss24 = abs(light20.steady["ycom_light"] - 22) + abs(light80.steady["ycom_light
 miss22 = abs(hmin20.steady["ycom_light"] - 22) + abs(hmin80.steady["ycom_light"] - 15)
 checks.check("sensitivity: h_min = 24 fits the paper's 22 and 15 better than 22.2,"
              " miss(22.2) - miss(24)",
-             miss22 - miss24, 0.0, math.inf, "model.md: h_min = 24 fits much better")
+             miss22 - miss24, 0.0, math.inf,
+             "docs/validation-1d.md (sensitivity): h_min = 24 fits much better")
 for case in (*(sens[c] for c in (2.5, 3.7)), hmin, hmin20, hmin80):
     checks.add_case(case, paper="sensitivity (not in the paper)", in_paper=False)
 checks.extra["hmin_miss"] = {"24": miss24, "22.2": miss22}
@@ -224,10 +227,10 @@ for n, col in (("light", "C0"), ("heavy", "C1")):
     ax1.plot(hmin.t, hmin.cols[f"ycom_{n}"], color=col, ls="-", lw=3, alpha=0.35,
              label=f"{n}, h_min = 22.2")
 ax2.plot(hmin.t, hmin.cols["v_avg"], color="C3", lw=3, alpha=0.5, label="c = 3, h_min = 22.2")
-ax1.set_ylabel(r"$y_{\mathrm{com}}\ /\ d$")
-ax2.set_ylabel(r"$v_{\mathrm{avg}}\ /\ \sqrt{gd}$")
+ax1.set_ylabel(plotting.YCOM_LABEL)
+ax2.set_ylabel(plotting.V_AVG_LABEL)
 for ax in (ax1, ax2):
-    ax.set_xlabel(r"$t\ /\ \sqrt{d/g}$")
+    ax.set_xlabel(plotting.T_LABEL)
     ax.grid(alpha=0.3)
     ax.legend(fontsize="x-small", ncol=2 if ax is ax1 else 1)
 fig.suptitle("main case (1:2, 25°, 50/50): sensitivity to c (h_min = 24) and to h_min (c = 3)",

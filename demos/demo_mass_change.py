@@ -41,7 +41,7 @@ import math
 import casetools as ct
 import numpy as np
 
-from feseg import analytic
+from feseg import analytic, plotting
 
 root = ct.output_root("demo_mass_change")
 checks = ct.Checks("mass_change")
@@ -147,8 +147,8 @@ ax2.plot(t_m[t_m >= T_SHIFT], v_rec[t_m >= T_SHIFT], color="C4",
 ax2.plot(t_m, main.cols["v_avg"], "k--", label="binary from rest (main case)")
 for ax, title in ((ax1, "(a) monodisperse and mass change"),
                   (ax2, "(b) reconstruction of the main case")):
-    ax.set_xlabel(r"$t\ /\ \sqrt{d/g}$")
-    ax.set_ylabel(r"$v_{\mathrm{avg}}\ /\ \sqrt{gd}$")
+    ax.set_xlabel(plotting.T_LABEL)
+    ax.set_ylabel(plotting.V_AVG_LABEL)
     ax.set_ylim(0, 1.1 * v_avg_exact)
     ax.set_xlim(0, float(t_m[-1]))
     ax.grid(alpha=0.3)

@@ -36,6 +36,7 @@ import math
 import casetools as ct
 import numpy as np
 
+from feseg import plotting
 from feseg.output import read_profiles
 
 root = ct.output_root("demo_multicomponent")
@@ -113,15 +114,16 @@ checks.extra["ternary_t4000"] = {"f_medium_bump": bump, "y_bump_over_h": y_bump,
 plt = ct.pyplot()
 fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), sharey=True, layout="constrained")
 profs = read_profiles(tern.outdir / "profiles.h5", "avg")
-colours = plt.get_cmap("viridis")(np.linspace(0, 0.9, len(profs)))
+colours = plotting.time_colours(len(profs))
 for ax, name in zip(axes, ("heavy", "medium", "light"), strict=True):
     for (tk, p), col in zip(profs, colours, strict=True):
         ax.plot(p[f"f_{name}"], p["y"], color=col, label=f"t = {tk:g}")
-    ax.set_xlabel(f"$f$ ({name})")
+    ax.set_xlabel(plotting.concentration_label(name, tern.names))
     ax.set_xlim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-axes[0].set_ylabel(r"$y\ /\ d$")
-axes[0].legend(fontsize="x-small")
+axes[0].set_ylabel(plotting.Y_LABEL)
+axes[0].legend(fontsize="x-small", loc="upper right", title=plotting.T_LABEL,
+               title_fontsize="x-small")
 fig.suptitle("ternary 1:2:3, 25°, well mixed: concentration profiles (paper fig 7)",
              fontsize="medium")
 fig.savefig(root / "ternary_profiles.png", dpi=ct.DPI)

@@ -1,4 +1,4 @@
-"""Files a run writes (rank 0 only, each flushed or closed as soon as it is written):
+"""Files a run writes (rank 0 only; the CSV is flushed after every row, profiles.h5 as below):
 
 * ``diagnostics.csv``: one row per ``output.every``;
 * ``profiles.h5``: ``/raw/<k>`` and ``/avg/<k>`` groups (attribute ``t``) with datasets y, f_<name>,
@@ -53,11 +53,18 @@ def _fmt(v: object) -> str:
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a diagnostics CSV into columns of floats."""
-    with Path(path).open() as fh:
+    """A diagnostics CSV as columns of floats: empty cells (columns a row left out, see
+    :meth:`DiagnosticsCSV.write`) become NaN; a header-only file gives empty columns. The one
+    reader of these files (``feseg plot`` uses it too)."""
+    with Path(path).open(newline="") as fh:
         rows = list(csv.reader(fh))
-    header, data = rows[0], np.array([[float(x) for x in r] for r in rows[1:] if r])
-    data = data.reshape(-1, len(header))
+    header = rows[0] if rows else []
+    body = [r for r in rows[1:] if r]
+    for k, r in enumerate(body, start=2):
+        if len(r) != len(header):
+            raise ValueError(f"{path}, line {k}: {len(r)} values for {len(header)} columns")
+    data = np.array([[float(x) if x.strip() else np.nan for x in r] for r in body],
+                    dtype=float).reshape(-1, len(header))
     return {c: data[:, i] for i, c in enumerate(header)}
 
 
@@ -90,7 +97,9 @@ class ProfileStore:
                     for k in list(fh[grp].keys()):
                         if fh[grp][k].attrs["t"] > resume_t + 1e-9:
                             del fh[grp][k]
-        # kept open for speed; flushed after every write so a killed run loses nothing
+        # kept open for speed; profile sets are flushed as they are written, space-time rows
+        # in batches of ``batch`` rows and at every checkpoint (:meth:`flush`), so a killed run
+        # loses at most the rows since the last flush (a resume recomputes them)
         self._fh = h5py.File(path, "a")
         self._buf: list = []
         self.batch = 64

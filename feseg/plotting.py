@@ -8,35 +8,64 @@
 * ``centre_of_mass.png``: the species' centres of mass and the layer height h(t);
 * ``velocity.png``: v_avg(t) and v_surface(t), the v_avg peak marked and annotated.
 
+The labels (:data:`T_LABEL`, :func:`concentration_label`, ...), the colours (:data:`CMAP`,
+:func:`time_colours`) and the space-time map (:func:`spacetime_map`) are shared with the
+paper-style figures of the demos (``demos/casetools.py``), so that both look alike.
+
 Units as in :mod:`feseg.params`: lengths in d, times in sqrt(d/g), velocities in sqrt(g d),
-stresses in m_L g / d^2. This module uses only numpy, h5py and matplotlib (imported when
-needed) and reads the files itself, not through :mod:`feseg.output`; it imports no dolfinx,
-although importing the ``feseg`` package still loads it (``feseg/__init__.py``).
+stresses in m_L g / d^2. This module uses only numpy, h5py, matplotlib (imported when needed)
+and the readers of :mod:`feseg.output`; it imports no dolfinx, although importing the ``feseg``
+package still loads it (``feseg/__init__.py``).
 """
 
 from __future__ import annotations
 
-import csv
 import tomllib
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-T_LABEL = r"$t\ /\ \sqrt{d/g}$"
-Y_LABEL = r"$y\ /\ d$"
-V_LABEL = r"$v\ /\ \sqrt{g d}$"
-STRESS = r"(m_L g / d^2)"
+from feseg.output import read_csv
+
+#: colour map of the concentration maps and of the profile-time sequences
+CMAP = "inferno"
+T_LABEL = r"$t\,\sqrt{g/d}$"
+Y_LABEL = r"$y/d$"
+YCOM_LABEL = r"$y_{\mathrm{com}}/d$"
+V_LABEL = r"$v/\sqrt{gd}$"
+V_AVG_LABEL = r"$v_{\mathrm{avg}}/\sqrt{gd}$"
 PROFILE_FIELDS: list[tuple[str, str]] = [
-    ("v_x", r"$v_x\ /\ \sqrt{g d}$"),
-    ("P", rf"$P\ /\ {STRESS}$"),
-    ("tau", rf"$\tau\ /\ {STRESS}$"),
-    ("I", r"$I$"),
-    ("phi", r"$\phi$"),
+    ("v_x", r"velocity $v_x/\sqrt{gd}$"),
+    ("P", r"pressure $P\,d^2/(m_L g)$"),
+    ("tau", r"shear stress $\tau\,d^2/(m_L g)$"),
+    ("I", r"inertial number $I$"),
+    ("phi", r"packing fraction $\phi$"),
 ]
 ZOOM_BULK = {"I": "I", "phi": "φ"}  # fields whose free-surface node (P = 0) is an outlier
 DPI = 150
+
+
+def species_symbol(name: str, names: list[str] | None = None) -> str:
+    """The subscript of a species' concentration: its capitalised initial (light -> L) when
+    the initials of ``names`` are distinct, else the name itself (s1 -> s1)."""
+    initials = [n[:1].upper() for n in (names or [name])]
+    if name[:1].isalpha() and len(set(initials)) == len(initials):
+        return name[:1].upper()
+    return rf"\mathrm{{{name}}}"
+
+
+def concentration_label(name: str, names: list[str] | None = None) -> str:
+    """'light concentration $f_L$': the colour-bar and axis label of f_<name>."""
+    sym = species_symbol(name, names)
+    return f"{name} concentration $f_{sym if len(sym) == 1 else '{' + sym + '}'}$"
+
+
+def time_colours(n: int) -> list[Any]:
+    """One colour per profile time, dark (early) to light (late), from :data:`CMAP` (without
+    its last, pale-yellow fifth, which does not show on white)."""
+    plt = _pyplot()
+    return [plt.get_cmap(CMAP)(x) for x in np.linspace(0.0, 0.8, max(n, 1))]
 
 
 def velocity_peak(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
@@ -49,16 +78,53 @@ def velocity_peak(t: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     return float(t[i]), float(v[i])
 
 
-def read_diagnostics(path: str | Path) -> dict[str, np.ndarray]:
-    """``diagnostics.csv`` as columns of floats (empty cells become NaN)."""
-    path = Path(path)
-    with path.open(newline="") as fh:
-        header = next(csv.reader(fh), [])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "Empty input file" for a header-only CSV
-        data = np.genfromtxt(path, delimiter=",", skip_header=1, dtype=float, ndmin=2)
-    data = data.reshape(-1, len(header)) if data.size else np.empty((0, len(header)))
-    return {c: data[:, i] for i, c in enumerate(header)}
+def spacetime_rows(t: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Indices of the /spacetime rows to draw: sorted by t, one per time (of rows at the same
+    t, the last one written), rows with a non-finite t or h left out."""
+    t, h = np.asarray(t, dtype=float), np.asarray(h, dtype=float)
+    last: dict[float, int] = {}
+    for i in np.flatnonzero(np.isfinite(t) & np.isfinite(h)):
+        last[float(t[i])] = int(i)  # in file order: a later row replaces an earlier one
+    return np.array([last[k] for k in sorted(last)], dtype=int)
+
+
+def spacetime_mesh(t: np.ndarray, h: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Node coordinates (T, Y), both (n_t, n_y): row i at time t_i, y_ij = xi_j h(t_i)."""
+    t, h, xi = (np.asarray(a, dtype=float) for a in (t, h, xi))
+    return np.broadcast_to(t[:, None], (t.size, xi.size)), h[:, None] * xi[None, :]
+
+
+def spacetime_map(ax: Any, t: np.ndarray, h: np.ndarray, xi: np.ndarray, f: np.ndarray,
+                  **kwargs: Any) -> Any:
+    """Draw f (n_t, n_y) of /spacetime over (t, y = xi h(t)) on ``ax``; returns the QuadMesh.
+
+    The stored values are nodal (the vertex values at y = xi_j h(t_i), t_i the output times),
+    so they are drawn with Gouraud shading on these nodes: linear in t between the rows and
+    in y between the vertices. (Flat cells around each node, as before, show every vertex row
+    as a band of one colour where f changes fast.) The rows are sorted by t and duplicated
+    times dropped (:func:`spacetime_rows`); with a single row or vertex, flat cells around it.
+    """
+    keep = spacetime_rows(t, h)
+    t, h = np.asarray(t, dtype=float)[keep], np.asarray(h, dtype=float)[keep]
+    xi = np.asarray(xi, dtype=float)
+    f = np.ma.masked_invalid(np.asarray(f, dtype=float)[keep])
+    opts = {"cmap": CMAP, "vmin": 0.0, "vmax": 1.0, "rasterized": True, **kwargs}
+    if t.size > 1 and xi.size > 1:
+        T, Y = spacetime_mesh(t, h, xi)
+        return ax.pcolormesh(T, Y, f, shading="gouraud", **opts)
+    t_e = cell_edges(t)
+    h_e = np.interp(t_e, t, h) if t.size > 1 else np.full(t_e.size, h[0])
+    T = np.broadcast_to(t_e[:, None], (t_e.size, xi.size + 1))
+    return ax.pcolormesh(T, cell_edges(xi)[None, :] * h_e[:, None], f, shading="flat", **opts)
+
+
+def cell_edges(x: np.ndarray) -> np.ndarray:
+    """Cell edges for the sorted centres ``x``: the midpoints, and x[0], x[-1] at the ends
+    (a single centre gets the cell x +- 0.5)."""
+    x = np.asarray(x, dtype=float)
+    if x.size == 1:
+        return np.array([x[0] - 0.5, x[0] + 0.5])
+    return np.concatenate([x[:1], 0.5 * (x[1:] + x[:-1]), x[-1:]])
 
 
 def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
@@ -69,7 +135,7 @@ def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
     species whose f_<name> is recorded in /spacetime.
     """
     outdir = Path(outdir)
-    cols = read_diagnostics(outdir / "diagnostics.csv")
+    cols = read_csv(outdir / "diagnostics.csv")
     cfg = _read_config(outdir / "config.toml")
     title = _case_title(cfg)
     written: list[Path] = []
@@ -144,12 +210,6 @@ def _suptitle(fig: Any, head: str, title: str) -> None:
     fig.suptitle(f"{head}\n{title}" if title else head, fontsize="medium")
 
 
-def _time_colours(n: int) -> list[Any]:
-    """One colour per profile time, dark (early) to light (late)."""
-    plt = _pyplot()
-    return [plt.get_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, max(n, 1))]
-
-
 def _profiles_figure(fh: Any, names: list[str], path: Path, title: str,
                      dpi: int = DPI) -> list[Path]:
     """profiles.png from /avg (else /raw): 2x3 panels against y, one colour per time."""
@@ -159,7 +219,7 @@ def _profiles_figure(fh: Any, names: list[str], path: Path, title: str,
         return []
     plt = _pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12, 7.5), sharey=True, layout="constrained")
-    colours, styles = _time_colours(len(groups)), ["-", "--", ":", "-."]
+    colours, styles = time_colours(len(groups)), ["-", "--", ":", "-."]
     ax_f = axes.flat[0]
     for g, c in zip(groups, colours, strict=True):
         y, label = g["y"][()], f"t = {float(g.attrs.get('t', np.nan)):g}"
@@ -173,7 +233,7 @@ def _profiles_figure(fh: Any, names: list[str], path: Path, title: str,
         if key in ZOOM_BULK:
             _zoom_below_surface(ax, [g[key][()] for g in groups if key in g],
                                 [g["y"][()] for g in groups if key in g], ZOOM_BULK[key])
-    ax_f.set_xlabel(r"$f_i$")
+    ax_f.set_xlabel(r"concentration $f_i$")
     ax_f.set_xlim(-0.02, 1.02)
     for i, n in enumerate(names):
         ax_f.plot([], [], color="k", ls=styles[i % len(styles)], label=n)
@@ -185,7 +245,7 @@ def _profiles_figure(fh: Any, names: list[str], path: Path, title: str,
     for ax in axes.flat:
         ax.set_ylim(bottom=0.0)
         ax.grid(alpha=0.3)
-    axes.flat[1].legend(loc="best", fontsize="small", title=r"$t\ /\ \sqrt{d/g}$")
+    axes.flat[1].legend(loc="best", fontsize="small", title=T_LABEL)
     head = "instantaneous profiles (/raw)"
     if kind == "avg":
         snaps = groups[0].attrs.get("snapshots")
@@ -231,36 +291,25 @@ def _spacetime_figures(fh: Any, names: list[str], outdir: Path, title: str,
     n_t = min(t.size, h.size)
     if n_t == 0 or xi.size == 0:
         return []
+    t, h = t[:n_t], h[:n_t]
+    keep = spacetime_rows(t, h)
     plt = _pyplot()
-    t_e = _edges(t[:n_t])
-    h_e = np.interp(t_e, t[:n_t], h[:n_t]) if n_t > 1 else np.full(2, h[0])
-    tt = np.broadcast_to(t_e[:, None], (n_t + 1, xi.size + 1))
-    yy = _edges(xi)[None, :] * h_e[:, None]
     written: list[Path] = []
     for n in names:
         key = f"f_{n}"
-        if key not in st or st[key].shape[0] < n_t or st[key].ndim != 2:
+        if key not in st or st[key].ndim != 2 or st[key].shape[0] < n_t:
             continue
-        f = np.ma.masked_invalid(st[key][:n_t, :])
         fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
-        mesh = ax.pcolormesh(tt, yy, f, shading="auto", cmap="viridis", vmin=0.0, vmax=1.0,
-                             rasterized=True)
-        fig.colorbar(mesh, ax=ax, label=key)
-        ax.plot(t[:n_t], h[:n_t], color="k", lw=0.8, label=r"$h(t)$")
+        mesh = spacetime_map(ax, t, h, xi, st[key][:n_t, :])
+        fig.colorbar(mesh, ax=ax, label=concentration_label(n, names))
+        ax.plot(t[keep], h[keep], color="k", lw=0.8, label=r"$h(t)$")
         ax.set_xlabel(T_LABEL)
         ax.set_ylabel(Y_LABEL)
-        ax.set_ylim(0.0, 1.02 * float(np.nanmax(h[:n_t])))
+        ax.set_ylim(0.0, 1.02 * float(np.nanmax(h)))
         ax.legend(loc="lower right", fontsize="small")
         _suptitle(fig, f"concentration of {n}", title)
         written += _save(fig, outdir / f"spacetime_{n}.png", dpi)
     return written
-
-
-def _edges(x: np.ndarray) -> np.ndarray:
-    """Cell edges for the sorted centres ``x``: the midpoints, and x[0], x[-1] at the ends."""
-    if x.size == 1:
-        return np.array([x[0] - 0.5, x[0] + 0.5])
-    return np.concatenate([x[:1], 0.5 * (x[1:] + x[:-1]), x[-1:]])
 
 
 def _centre_of_mass_figure(cols: dict[str, np.ndarray], names: list[str], path: Path,
@@ -278,7 +327,7 @@ def _centre_of_mass_figure(cols: dict[str, np.ndarray], names: list[str], path: 
         ax.plot(t, cols["h"], "k--", lw=1.0, label=r"$h$")
         ax.plot(t, 0.5 * cols["h"], color="0.5", ls=":", lw=1.0, label=r"$h/2$")
     ax.set_xlabel(T_LABEL)
-    ax.set_ylabel(r"$y_{\mathrm{com}}\ /\ d$")
+    ax.set_ylabel(YCOM_LABEL)
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize="small")

@@ -10,8 +10,13 @@ from feseg.params import load_config
 from feseg.run import simulate
 
 
-def run(base: dict, comm: MPI.Comm = MPI.COMM_SELF, outdir=None, prefix: str = "t_", **over):
-    """Run ``base`` with dotted overrides ``section__key=value``; returns the Result."""
+def run(base: dict, comm: MPI.Comm = MPI.COMM_WORLD, outdir=None, prefix: str = "t_", **over):
+    """Run ``base`` with dotted overrides ``section__key=value``; returns the Result.
+
+    On COMM_WORLD by default, as DOLFINx's own tests: a test marked ``mpi`` then runs the model
+    in parallel under ``mpiexec -n 2``. Under MPI, ``outdir`` must be the same folder on every
+    rank (the ``outdir`` fixture) and ``prefix`` the same string (no rank or id in it).
+    """
     cfg = copy.deepcopy(base)
     for k, v in over.items():
         sec, key = k.split("__", 1)
@@ -22,3 +27,20 @@ def run(base: dict, comm: MPI.Comm = MPI.COMM_SELF, outdir=None, prefix: str = "
 def column(rows: list[dict], key: str):
     """One diagnostics column as a list."""
     return [r[key] for r in rows]
+
+
+def on_root(comm: MPI.Comm, check) -> None:
+    """Run ``check()`` (assertions on rank 0's files) on rank 0 and fail on every rank if it
+    fails there: a failure on one rank alone would leave the others waiting in the next
+    collective call (the teardown barrier) and hang the MPI pass."""
+    err = None
+    if comm.rank == 0:
+        try:
+            check()
+        except Exception as e:  # re-raised on every rank
+            import traceback
+
+            err = "".join(traceback.format_exception(e))
+    err = comm.bcast(err, root=0)
+    if err is not None:
+        raise AssertionError(f"on rank 0:\n{err}")

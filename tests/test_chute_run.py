@@ -1,4 +1,8 @@
-"""Whole-run properties of the chute model: conservation, h(t), time accuracy, the main case."""
+"""Whole-run properties of the chute model: conservation, h(t), time accuracy, the main case.
+
+The main-case tests are marked ``mpi``: under ``mpiexec -n 2`` the same run is made on two
+ranks (helpers.run builds on COMM_WORLD) and must pass the same checks.
+"""
 
 import math
 
@@ -17,15 +21,27 @@ def main_case():
     return run(base, output__xdmf_every=1e5, prefix="main_")
 
 
+@pytest.mark.mpi
 def test_species_volume_is_conserved(main_case):
-    rows = main_case.rows
-    for name in ("light", "heavy"):
-        m = np.array(column(rows, f"mean_f_{name}"))
-        assert np.max(np.abs(m - 0.5)) < 1e-10
-    s = np.array(column(rows, "mean_f_light")) + np.array(column(rows, "mean_f_heavy"))
-    np.testing.assert_allclose(s, 1.0, atol=1e-13)
+    """The solved species' volume is conserved through the h(t) rescalings and 105 steps.
+
+    Only f_light is an unknown (f_heavy = 1 - f_light, so its inventory follows by
+    construction); what else can fail is that the derived species stays a volume fraction:
+    the final state, gathered from every rank, has 0 <= f_i <= 1 for both species at every node.
+    """
+    m = np.array(column(main_case.rows, "mean_f_light"))
+    assert np.max(np.abs(m - 0.5)) < 1e-10
+    model = main_case.model
+    prof = model.profiles(model.w.x.array)  # collective; the gathered profile on rank 0
+    prof = model.comm.bcast(prof, root=0)  # so that every rank checks (and fails) alike
+    f = np.array([prof["f_light"], prof["f_heavy"]])
+    assert f.shape[1] == model.cfg["numerics.cells"] + 1  # every vertex gathered
+    assert f.min() > -1e-6 and f.max() < 1.0 + 1e-6
+    # the final state is segregated: light on top, heavy at the base
+    assert prof["f_light"][-1] > 0.99 and prof["f_heavy"][0] > 0.9
 
 
+@pytest.mark.mpi
 def test_layer_height_follows_dilatancy(main_case):
     """h(0) = h_min; the flowing layer dilates to h_min phi_max / phi(I_theta)."""
     h = np.array(column(main_case.rows, "h"))
@@ -37,6 +53,7 @@ def test_layer_height_follows_dilatancy(main_case):
     assert np.all(h >= 24.0 - 1e-12) and np.all(h <= h_steady * 1.01)
 
 
+@pytest.mark.mpi
 def test_main_case_segregates_as_the_paper(main_case):
     """Light rises, heavy sinks; v_avg peaks early then decays (paper §4)."""
     rows = main_case.rows

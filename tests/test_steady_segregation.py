@@ -56,22 +56,26 @@ def floored_exact(h, fbar, phi, a, floor):
 def steady_runs():
     base = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, R],
                         "composition": [0.5, 0.5]}, "output": {"progress_every_s": 0.0}}
-    out = {}
+    out = {}  # on COMM_WORLD: under mpiexec -n 2 the same runs are made in parallel
     for n in (25, 50, 100):
         out[n] = run(base, numerics__cells=n, numerics__t_end=40000.0, output__every=1000.0,
                      output__profile_times=[], output__xdmf_every=1e5, prefix=f"steady{n}_")
     return out
 
 
+@pytest.mark.mpi
 def test_steady_profile_converges_to_exact(steady_runs):
     rh = DEFAULTS["rheology"]
     I = analytic.steady_inertial_number(THETA, rh["mu_s"], rh["mu_m"], rh["I0"])
     phi, a = rh["phi_max"] - rh["beta"] * I, (0.35 - 0.27 * I) / 3
     errs = []
     for res in steady_runs.values():
-        prof = res.model.profiles(res.model.w.x.array)
-        ye, fe = floored_exact(res.model.h, 0.5, phi, a, res.model.pressure_floor)
-        err = np.max(np.abs(prof["f_heavy"] - np.interp(prof["y"], ye, fe)))
+        model = res.model
+        prof = model.profiles(model.w.x.array)  # collective: the gathered profile on rank 0
+        prof = model.comm.bcast(prof, root=0)
+        f_heavy, y = prof["f_heavy"], prof["y"]
+        ye, fe = floored_exact(model.h, 0.5, phi, a, model.pressure_floor)
+        err = np.max(np.abs(f_heavy - np.interp(y, ye, fe)))
         ycom_e = np.trapezoid(ye * fe, ye) / np.trapezoid(fe, ye)
         errs.append((err, abs(res.rows[-1]["ycom_heavy"] - ycom_e)))
     errs = np.array(errs)
@@ -82,6 +86,7 @@ def test_steady_profile_converges_to_exact(steady_runs):
     assert np.log2(errs[-2, 0] / errs[-1, 0]) > 0.9
 
 
+@pytest.mark.mpi
 def test_floor_changes_centre_of_mass_little(steady_runs):
     """Against the floor-free closed form (literature.md: y_cm,H / h = 0.287 at c = 3).
 
@@ -94,8 +99,7 @@ def test_floor_changes_centre_of_mass_little(steady_runs):
     phi = rh["phi_max"] - rh["beta"] * I
     y = np.linspace(0, h, 20001)
     f = analytic.steady_segregation_binary(y, h, 0.5, R, C, B, phi, THETA)
-    ycom = analytic.centre_of_mass(y, f)
-    assert ycom / h == pytest.approx(0.287, abs=1e-3)
+    ycom = analytic.centre_of_mass(y, f)  # 0.287 h: tests/test_analytic.py checks it
     errs = [abs(r.rows[-1]["ycom_heavy"] / r.model.h - ycom / h) for r in steady_runs.values()]
     print("|ycom_H/h - exact|, floor-free:", errs)
     assert errs[-1] < errs[0]

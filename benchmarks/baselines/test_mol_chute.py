@@ -1,14 +1,18 @@
 """Tests of the method-of-lines peer solver ``mol_chute`` (fast: a few seconds in total).
 
 The agreement test between this peer solver and feseg itself lives in ``tests/`` of the
-main package (the lead writes it); here the peer is only checked against exact results.
+main package (tests/test_peer_agreement.py); here the peer is only checked against exact
+results (:mod:`feseg.analytic`, itself checked against the literature in tests/test_analytic.py)
+and against the converged reference solution of the main case
+(``benchmarks/results/reference_1d.npz``).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from benchmarks.baselines.mol_chute import (
     I0,
@@ -19,22 +23,10 @@ from benchmarks.baselines.mol_chute import (
     initial_profiles,
     solve,
 )
+from feseg import analytic
 
 THETA = np.radians(25.0)
-
-
-def _a(inertial: float) -> float:
-    return (0.35 - 0.27 * inertial) / 3.0
-
-
-def _i_theta(theta: float) -> float:
-    """Uniform steady inertial number: mu(I) = tan(th) / (1 - a(I) tan(th))."""
-
-    def residual(inertial: float) -> float:
-        mu = MU_S + (MU_M - MU_S) * inertial / (inertial + I0)
-        return mu * (1.0 - _a(inertial) * np.tan(theta)) - np.tan(theta)
-
-    return brentq(residual, 1e-6, 1.0, xtol=1e-14)
+REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference_1d.npz"
 
 
 @pytest.mark.parametrize("lagged", [False, True])
@@ -63,20 +55,17 @@ def test_plug_acceleration_from_rest(lagged: bool) -> None:
         col = model.column(f, v, h, sweeps=10)
         lag = LaggedMass(m0=col["phi"] * col["rho_c"] * h / n, rate=np.zeros(n), t0=0.0)
     dudt = model.rhs(0.0, u, h, lag, None)
-    expected = np.sin(THETA) - MU_S * np.cos(THETA) * (1.0 - _a(0.0) * np.tan(THETA))
-    assert expected == pytest.approx(0.1080, abs=5e-5)
+    expected = analytic.plug_acceleration(THETA, MU_S, float(analytic.anisotropy(0.0)))
     np.testing.assert_allclose(dudt[n:], expected, rtol=1e-4)  # velocity block
     assert np.abs(dudt[:n]).max() < 1e-6  # uniform f: no segregation flux divergence
 
 
 def test_monodisperse_bagnold_steady_state() -> None:
     """Steady monodisperse flow is the Bagnold profile with the anisotropy factor."""
-    i_th = _i_theta(THETA)
-    assert i_th == pytest.approx(0.1874, abs=1e-4)
+    i_th = analytic.steady_inertial_number(THETA, MU_S, MU_M, I0)
+    a_th = float(analytic.anisotropy(i_th))
     phi = 0.59 - 0.16 * i_th
     h = 24.0 * 0.59 / phi
-    coef = (2.0 / 3.0) * i_th * np.sqrt(phi * np.cos(THETA) * (1.0 - _a(i_th) * np.tan(THETA)))
-    assert coef * h**1.5 == pytest.approx(10.22 * (h / 24.0) ** 1.5, rel=1e-3)
 
     res = solve(
         density_ratios=(1.0,),
@@ -86,10 +75,11 @@ def test_monodisperse_bagnold_steady_state() -> None:
         h_update_interval=10.0,
     )
     assert res["h"][-1] == pytest.approx(h, rel=1e-5)
-    exact = coef * (h**1.5 - (h - res["y"]) ** 1.5)
+    exact = analytic.bagnold_velocity(res["y"], h, THETA, 1.0, phi, i_th, a_th)
     np.testing.assert_allclose(res["v"], exact, rtol=1e-3, atol=1e-3)
-    assert res["v"][-1] == pytest.approx(coef * h**1.5, rel=0.01)  # surface velocity, 1 %
-    assert res["v_avg"][-1] == pytest.approx(0.6 * coef * h**1.5, rel=0.01)
+    # the depth average (its own output, used by the benchmarks): measured 1.2e-4 relative
+    u_s = float(analytic.bagnold_velocity(h, h, THETA, 1.0, phi, i_th, a_th))
+    assert res["v_avg"][-1] == pytest.approx(0.6 * u_s, rel=3e-4)
 
 
 @pytest.mark.parametrize("initial", ["heavy_base", "light_base"])
@@ -139,13 +129,21 @@ def test_species_volume_conservation(
     assert rel[-1, light] > rel[0, light] + 0.001
 
 
-def test_binary_centre_of_mass_near_exact_steady_value() -> None:
-    """R = 2, c = 3, 25 deg, 50/50 mixed: heavy y_com/h at t = 6000 near 0.287 (exact steady)."""
+def test_binary_main_case_matches_converged_reference() -> None:
+    """R = 2, c = 3, 25 deg, 50/50 mixed, 100 cells: y_com and h at t = 6000 against the
+    converged solution (feseg P2 on 1600 cells, tolerances 1e-6: reference_1d.npz).
+
+    Measured: |y_com - reference| = 3.5e-4 d (light), 4.0e-4 d (heavy); |h - reference| =
+    9e-5 d. (feseg at its defaults, 100 cells, is 1.4e-3 / 1.1e-3 d from the reference, so the
+    peer and feseg differ by 1.8e-3 / 1.5e-3 d on this case.)
+    """
+    ref = np.load(REFERENCE, allow_pickle=True)
+    assert ref["t"][-1] == 6000.0
     res = solve(t_end=6000.0, cells=100, h_update_interval=50.0, output_times=[0.0, 6000.0])
-    h = res["h"][-1]
     ycom_l, ycom_h = res["ycom"][-1]
-    assert ycom_h / h == pytest.approx(0.287, abs=0.01)
-    assert ycom_l / h == pytest.approx(1.0 - 0.287, abs=0.01)
+    assert abs(ycom_l - ref["ycom_light"][-1]) < 6e-4
+    assert abs(ycom_h - ref["ycom_heavy"][-1]) < 6e-4
+    assert abs(res["h"][-1] - ref["h"][-1]) < 2e-4
     assert res["ycom"][0] == pytest.approx([0.5 * 24.0, 0.5 * 24.0], rel=1e-3)
 
 
