@@ -1,21 +1,23 @@
-"""Step-by-step records of a feseg run, without changing feseg.
+"""Step-by-step records of a feseg run, through feseg's own hooks.
 
-:func:`recorded_run` runs :func:`feseg.run.simulate` with two hooks, both undone afterwards:
+:func:`recorded_run` runs :func:`feseg.run.simulate` with its two instrumentation hooks, and
+changes nothing in feseg:
 
-* ``feseg.run.bdf_weights`` is wrapped to learn (t_n, t_new) of every step attempt;
-* ``feseg.run.ChuteModel`` is replaced by a subclass whose ``solve`` records, after every
-  Newton solve, the SNES reason and iterations, min/max of every f_i (f_N = 1 - sum included)
-  over the nodes, and (optionally) y_com of each species and v_surface of the new state.
+* ``model_class``: a :class:`~feseg.chute.ChuteModel` subclass whose ``solve`` notes the SNES
+  reason, the iterations and the grid height of every Newton solve (a step attempt makes one
+  solve per iterate of the layer-height fixed point);
+* ``on_attempt(t_n, dt, attempt)``: called by the time loop after every step attempt; it
+  records the attempt's outcome (``attempt.why`` is None when accepted), min/max of every f_i
+  (f_N = 1 - sum included) over the nodes of the solved state, and (optionally) y_com of each
+  species and v_surface of that state.
 
-An attempt is *accepted* when the next attempt starts from its time (or, for the last one,
-when the run reached t_end). The records let the stability studies look at every accepted
-step, not only at the output times (which interpolate between steps).
+The records let the stability studies look at every attempted and accepted step, not only at
+the output times (which interpolate between steps).
 """
 
 from __future__ import annotations
 
 import copy
-import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,19 +41,25 @@ MAIN_CASE = {
 
 @dataclass
 class StepRecord:
-    """One Newton solve (a step attempt)."""
+    """One step attempt (one or more Newton solves: the layer-height iterates)."""
 
     t_n: float
     t_new: float
-    reason: int
-    its: int
+    reason: int  # SNES reason of the attempt's last Newton solve
+    its: int  # Newton iterations of the whole attempt (all height iterates)
     fmin: float
     fmax: float
-    h: float
+    h: float  # grid height of the last solve
+    max_its: int = 0  # the most Newton iterations of one solve (compare with snes_max_it)
+    solves: int = 1
+    why: str | None = None  # feseg's reason for rejecting the attempt (None: accepted)
     ycom: dict = field(default_factory=dict)
     v_surface: float = float("nan")
-    accepted: bool = False
     state: np.ndarray | None = None
+
+    @property
+    def accepted(self) -> bool:
+        return self.why is None
 
     @property
     def dt(self) -> float:
@@ -88,6 +96,15 @@ class RecordedRun:
         return np.array([getattr(a, key) for a in self.accepted])
 
 
+def _config(overrides: dict, base: dict | None = None):
+    """The validated configuration of ``base`` (default: the main case) with ``overrides``."""
+    cfg_dict = copy.deepcopy(MAIN_CASE if base is None else base)
+    for key, value in overrides.items():
+        sec, k = key.split(".", 1)
+        cfg_dict.setdefault(sec, {})[k] = value
+    return load_config(cfg_dict)
+
+
 def recorded_run(overrides: dict, base: dict | None = None, scalars: bool = True,
                  prefix: str = "rec_", outdir: str | Path | None = None, resume: bool = False,
                  stop_after_steps: int | None = None, keep_states: bool = False) -> RecordedRun:
@@ -96,56 +113,61 @@ def recorded_run(overrides: dict, base: dict | None = None, scalars: bool = True
     ``outdir``, ``resume`` and ``stop_after_steps`` are passed to :func:`feseg.run.simulate`;
     ``keep_states`` stores a copy of every attempt's state (for profiles of chosen steps).
     """
-    cfg_dict = copy.deepcopy(MAIN_CASE if base is None else base)
-    for key, value in overrides.items():
-        sec, k = key.split(".", 1)
-        cfg_dict.setdefault(sec, {})[k] = value
-    cfg = load_config(cfg_dict)
+    cfg = _config(overrides, base)
     attempts: list[StepRecord] = []
-    current = {"t_n": 0.0, "t_new": 0.0}
-    orig_weights = frun.bdf_weights
+    solves: list[tuple[int, int, float]] = []  # (reason, its, h) of this attempt's solves
+    models: list[ChuteModel] = []
 
-    def weights(t_new, history):
-        current["t_new"], current["t_n"] = float(t_new), float(history[0])
-        return orig_weights(t_new, history)
+    class Instrumented(ChuteModel):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            models.append(self)
 
-    class Recorder(ChuteModel):
         def solve(self):
             reason, its, lits = super().solve()
-            arr = self.w.x.array
-            fv = self.species_values(arr)
-            rec = StepRecord(current["t_n"], current["t_new"], int(reason), int(its),
-                             float(fv.min()), float(fv.max()), float(self.h))
-            if keep_states:
-                rec.state = arr.copy()
-            if scalars and reason > 0 and np.all(np.isfinite(arr)):
-                sc = self.scalars(arr.copy())
-                rec.ycom = {n: sc[f"ycom_{n}"] for n in self.cfg.names}
-                rec.v_surface = sc["v_surface"]
-            attempts.append(rec)
+            solves.append((int(reason), int(its), float(self.h)))
             return reason, its, lits
 
-    frun.bdf_weights, frun.ChuteModel = weights, Recorder
+    def on_attempt(t_n: float, dt: float, attempt) -> None:
+        model = models[-1]
+        arr = model.w.x.array  # the attempt's solved state (also when it was rejected)
+        fv = model.species_values(arr)
+        reason, _, h = solves[-1]
+        rec = StepRecord(float(t_n), float(t_n + dt), reason, int(attempt.its),
+                         float(fv.min()), float(fv.max()), h,
+                         max_its=max(s[1] for s in solves), solves=len(solves),
+                         why=attempt.why)
+        if keep_states:
+            rec.state = arr.copy()
+        if scalars and reason > 0 and np.all(np.isfinite(arr)):
+            h_grid = model.h
+            model.set_height(h)
+            sc = model.scalars(arr.copy())
+            model.set_height(h_grid)
+            rec.ycom = {n: sc[f"ycom_{n}"] for n in model.cfg.names}
+            rec.v_surface = sc["v_surface"]
+        attempts.append(rec)
+        solves.clear()
+
     try:
         res = frun.simulate(cfg, outdir, comm=MPI.COMM_SELF, progress=False, prefix=prefix,
-                            resume=resume, stop_after_steps=stop_after_steps)
+                            resume=resume, stop_after_steps=stop_after_steps,
+                            model_class=Instrumented, on_attempt=on_attempt)
         error = None
     except frun.SimulationError as e:
         res, error = None, str(e)
-    finally:
-        frun.bdf_weights, frun.ChuteModel = orig_weights, ChuteModel
-    for a, b in itertools.pairwise(attempts):
-        a.accepted = abs(b.t_n - a.t_new) < 1e-12 * max(1.0, a.t_new)
-    if attempts and error is None:
-        attempts[-1].accepted = True
     return RecordedRun(attempts, res, error, cfg)
 
 
-def restart_with_fixed_dt(checkpoint: Path, dt: float) -> None:
+def restart_with_fixed_dt(checkpoint: Path, dt: float, overrides: dict | None = None,
+                          base: dict | None = None) -> None:
     """Make a feseg checkpoint restart like a fresh start with step ``dt``.
 
     Keeps only the newest state of the history (so the first step after the restart is BDF1,
-    as at t = 0, and no variable-step BDF2 step ratio enters) and sets the stored dt.
+    as at t = 0, and no variable-step BDF2 step ratio enters) and sets the stored dt. With
+    ``overrides`` (dotted keys over ``base``, as in :func:`recorded_run`) the configuration
+    stored in the checkpoint is replaced by that one: ``--resume`` refuses other numerics, and
+    this study deliberately continues the state with another integrator and step.
     """
     import h5py
 
@@ -160,3 +182,5 @@ def restart_with_fixed_dt(checkpoint: Path, dt: float) -> None:
             del fh[f"state_{j}"]
             j += 1
         fh.attrs["dt"] = dt
+        if overrides is not None:
+            fh.attrs["config"] = _config(overrides, base).to_toml()

@@ -1,23 +1,24 @@
 """Where the solve time of the main 1D case goes: assembly, LU, Python, outputs.
 
     python -m benchmarks.profile_main [--cells 100 800] [--degree 2] [--tol 1e-3] [--pyinstrument]
-    python -m benchmarks.profile_main --cells 50 --tol 1e-2 --lu petsc   # an experiment, below
+    python -m benchmarks.profile_main --cells 50 --tol 1e-2 --lu mumps   # an experiment, below
 
 Runs the main case to t = 6000 once to warm the JIT cache, then again under cProfile, and
 splits the wall time of :func:`feseg.run.simulate` into
 
 * assembly: the SNES residual and Jacobian callbacks (dolfinx ``assemble_residual`` /
   ``assemble_jacobian``: kernels, scatter, lifting, boundary conditions);
-* PETSc: ``SNES.solve`` itself minus those callbacks (MUMPS LU factorisation and solve, line
+* PETSc: ``SNES.solve`` itself minus those callbacks (LU factorisation and solve, line
   search, norms);
 * outputs: diagnostics rows and profiles at ``output.every`` (``emit``);
 * Python time-stepping overhead: everything else (predictor, BDF weights, error norm, bounds
   check, mesh rescaling, set-up of each step).
 
 ``--pyinstrument`` also prints pyinstrument's call tree (pyinstrument must be installed).
-``--lu petsc`` replaces feseg's choice of direct solver (MUMPS when PETSc has it) by PETSc's
-own LU, by patching ``feseg.chute._direct_solver`` in this process only: an experiment for
-the serial case, where MUMPS' per-factorisation overhead dominates these small banded systems.
+``--lu mumps`` replaces feseg's choice of direct solver (PETSc's own LU in serial) by another
+factorisation package, through a :class:`~feseg.chute.ChuteModel` subclass passed as
+``model_class`` (it sets the LU package of the SNES's PC after set-up): an experiment for the
+serial case, where MUMPS' per-factorisation overhead dominates these small banded systems.
 """
 
 from __future__ import annotations
@@ -32,8 +33,22 @@ import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 from mpi4py import MPI
 
 from benchmarks.work_precision import MAIN_CASE, feseg_overrides
+from feseg.chute import ChuteModel
 from feseg.params import load_config
 from feseg.run import simulate
+
+
+def model_with_lu(package: str | None) -> type | None:
+    """A ChuteModel subclass whose LU uses ``package`` (None: feseg's choice)."""
+    if not package:
+        return None
+
+    class LUModel(ChuteModel):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.snes.getKSP().getPC().setFactorSolverType(package)
+
+    return LUModel
 
 
 def _cum(stats: pstats.Stats, match) -> float:
@@ -53,16 +68,19 @@ def _tot(stats: pstats.Stats, match) -> float:
     return total
 
 
-def profile(cells: int, degree: int, tol: float, every: float = 10.0) -> dict:
+def profile(cells: int, degree: int, tol: float, every: float = 10.0,
+            lu: str | None = None) -> dict:
     """Profile one run (after a warm-up run); returns the time split in seconds."""
     p = {"cells": cells, "degree": degree, "integrator": "bdf2", "adaptive": True, "tol": tol}
     over = [o for o in feseg_overrides(p) if not o.startswith("output.every")]
     cfg = load_config(MAIN_CASE, [*over, f"output.every={every}"])
-    simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="prof_warm_")
+    mc = model_with_lu(lu)
+    simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="prof_warm_", model_class=mc)
     prof = cProfile.Profile()
     t0 = time.perf_counter()
     prof.enable()
-    res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="prof_run_")
+    res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="prof_run_",
+                   model_class=mc)
     prof.disable()
     wall = time.perf_counter() - t0
     st = pstats.Stats(prof, stream=io.StringIO())
@@ -72,7 +90,7 @@ def profile(cells: int, degree: int, tol: float, every: float = 10.0) -> dict:
         st, lambda f, n: n == "solve" and "petsc" in f.lower())
     if snes == 0.0:  # cProfile names builtins "<method 'solve' of 'petsc4py.PETSc.SNES' ...>"
         snes = _cum(st, lambda f, n: "petsc4py.PETSc.SNES" in n and "solve" in n)
-    emit = _cum(st, lambda f, n: f.endswith("feseg/run.py") and n == "emit")
+    emit = _cum(st, lambda f, n: f.endswith("feseg/recorder.py") and n == "emit")
     s = res.stats
     out = {"cells": cells, "degree": degree, "tol": tol, "wall_s": wall, "setup_s": s.setup_s,
            "solve_s": s.solve_s, "output_s": s.output_s, "steps": s.steps,
@@ -93,17 +111,13 @@ def main() -> None:
     ap.add_argument("--tol", type=float, default=1e-3)
     ap.add_argument("--pyinstrument", action="store_true")
     ap.add_argument("--top", action="store_true", help="print cProfile's top functions")
-    ap.add_argument("--lu", default=None, help="direct solver instead of feseg's (e.g. petsc)")
+    ap.add_argument("--lu", default=None, help="LU package instead of feseg's (e.g. mumps)")
     args = ap.parse_args()
-    if args.lu:
-        import feseg.chute
-
-        feseg.chute._direct_solver = lambda: args.lu
     print("| cells | steps | Newton | solve (s) | assembly | PETSc (LU) | Python | "
           "outputs (s, not in solve) | per Newton it (ms) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for cells in args.cells:
-        r = profile(cells, args.degree, args.tol)
+        r = profile(cells, args.degree, args.tol, lu=args.lu)
         sv = r["solve_s"]
         print(f"| {cells} | {r['steps']} | {r['newton_its']} | {sv:.3f} | "
               f"{r['assembly_s']:.3f} ({100 * r['assembly_s'] / sv:.0f} %) | "
@@ -120,7 +134,8 @@ def main() -> None:
         cfg = load_config(MAIN_CASE, feseg_overrides(p))
         prof = Profiler(interval=0.0005)
         prof.start()
-        simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="prof_pyi_")
+        simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="prof_pyi_",
+                 model_class=model_with_lu(args.lu))
         prof.stop()
         print(prof.output_text(unicode=False, color=False, show_all=False))
 

@@ -17,7 +17,8 @@ Usage::
 
 Each study writes ``benchmarks/results/stability_<study>.csv`` and PNGs under
 ``docs/figures/stability/``, and prints a Markdown table. Total about 2 CPU minutes
-(fixed-dt 70 s, the others 5-20 s each).
+(fixed-dt 70 s, the others 5-20 s each). The committed CSVs and docs/stability-1d.md are
+regenerated together: re-running a study overwrites its CSV.
 """
 
 from __future__ import annotations
@@ -155,7 +156,7 @@ def study_fixed_dt(cells: int = 50) -> list[dict]:
                     else:
                         d1 = Path(tmp) / f"r{t0:g}_{integ}_{dt:g}"
                         shutil.copytree(ck.parent, d1)
-                        restart_with_fixed_dt(d1 / "checkpoint.h5", dt)
+                        restart_with_fixed_dt(d1 / "checkpoint.h5", dt, over)
                         run = recorded_run(over, outdir=d1, resume=True, prefix=pre)
                     row = _fixed_row(run, integ, t0, dt, ref)
                     table.append(row)
@@ -482,7 +483,7 @@ def study_rest(cells: int = 50, t_end: float = 50.0) -> list[dict]:
             row = {"eps": eps, "dt0": dt0, "completed": run.completed, "steps": len(acc),
                    "rejected": sum(1 for a in run.attempts if not a.accepted),
                    "newton_total": sum(a.its for a in run.attempts),
-                   "newton_max": max((a.its for a in run.attempts), default=0),
+                   "newton_max": max((a.max_its for a in run.attempts), default=0),
                    "newton_first5": "/".join(str(a.its) for a in run.attempts[:5]),
                    "wall_s": wall}
             if run.completed:

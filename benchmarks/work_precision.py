@@ -18,7 +18,7 @@ BDF2 with tolerances 1e-6), which the finest peer runs confirm independently:
 Usage::
 
     python -m benchmarks.work_precision                 # full sweep (~7 min wall, one core)
-    python -m benchmarks.work_precision --quick         # 6 runs (~15 s), for a smoke test
+    python -m benchmarks.work_precision --quick         # 6 runs (~15 s), the smoke test
     python -m benchmarks.work_precision --replot        # redraw the PNG from the CSV
     python -m benchmarks.work_precision --append        # run only what the CSV lacks
 
@@ -27,9 +27,14 @@ information; the command that produced it is in its header comment. The referenc
 ``benchmarks/results/reference_1d.npz`` (``--new-reference`` recomputes it).
 
 feseg profiles at exact times come from the interpolated state that feseg uses for its own
-outputs: the worker subclasses :class:`feseg.chute.ChuteModel` (``profiles`` is wrapped to
-evaluate the FE field at the Gauss points whenever a raw profile is written). That is the only
-hook into feseg; nothing in the solver changes.
+outputs: the worker subclasses :class:`feseg.chute.ChuteModel` and passes it to
+:func:`feseg.run.simulate` as ``model_class`` (``profiles`` is wrapped to evaluate the FE field
+at the Gauss points whenever a raw profile is written). That is the only hook into feseg;
+nothing in the solver changes.
+
+A run that crashes or fails is listed with its status; the benchmark then exits with status 1
+(after writing the CSV and the chart of the runs that completed). So does a ``--quick`` run
+whose targets do not reach their accuracy.
 """
 
 from __future__ import annotations
@@ -96,8 +101,10 @@ def method_name(p: dict) -> str:
     grade = f", graded {p['grading']:g}" if p.get("grading") else ""
     jit = f" [JIT {p['jit']} cache]" if p.get("jit") else ""
     exp = ""
-    if p.get("lu"):
-        exp = f" [experiment: {p['lu']} LU" + (", loose Newton" if p.get("extra") else "") + "]"
+    parts = ([f"{p['lu']} LU"] if p.get("lu") else []) + (["loose Newton"] if p.get("extra")
+                                                           else [])
+    if parts:
+        exp = f" [experiment: {', '.join(parts)}]"
     return f"feseg P{p['degree']} {p['integrator'].upper()} {step}{grade}{jit}{exp}"
 
 
@@ -150,38 +157,29 @@ def run_feseg(p: dict) -> dict:
     stash: list[tuple[float, np.ndarray]] = []
 
     class ProfiledModel(ChuteModel):
-        """ChuteModel whose raw profile outputs also evaluate f_L at the Gauss points."""
+        """ChuteModel whose raw profile outputs also evaluate f_L at the Gauss points, and
+        (an experiment, ``p["lu"]``) whose LU factorisation uses another package."""
 
-        _diag = False
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            if p.get("lu"):
+                self.snes.getKSP().getPC().setFactorSolverType(p["lu"])
 
-        def scalars(self, state=None):
-            self._diag = state is None  # a diagnostics row: its profiles() call is not "raw"
-            return super().scalars(state)
-
-        def profiles(self, state=None):
-            out = super().profiles(state)
-            if self._diag:
-                self._diag = False
-            else:
+        def profiles(self, state=None, fields=None):
+            out = super().profiles(state, fields=fields)
+            if fields is None:  # a raw profile (diagnostics rows ask for the f_i only)
                 stash.append((self.h, _eval_f_first(self, fem, geometry)))
             return out
 
     cfg = load_config(MAIN_CASE, feseg_overrides(p))
     jit_before = _jit_files()
-    if p.get("lu"):  # an experiment: another direct solver than feseg's choice (MUMPS)
-        import feseg.chute
-
-        feseg.chute._direct_solver = lambda: p["lu"]
-    frun.ChuteModel = ProfiledModel
     t0 = time.perf_counter()
     try:
         res = frun.simulate(cfg, None, comm=MPI.COMM_SELF, progress=False,
-                            prefix=f"wp{os.getpid()}_")
+                            prefix=f"wp{os.getpid()}_", model_class=ProfiledModel)
         status = "ok"
     except frun.SimulationError as e:
         status, res = f"failed: {e}", None
-    finally:
-        frun.ChuteModel = ChuteModel
     run_s = time.perf_counter() - t0
     out: dict = {"status": status, "import_s": import_s, "jit_compiled": _jit_files() > jit_before}
     if res is None:
@@ -373,13 +371,14 @@ def sweep(quick: bool) -> list[dict]:
         runs.append({"solver": "peer", "cells": cells, "rtol": rtol, "h_interval": h_interval,
                      "atol_factor": atol_factor})
 
-    if quick:
-        for cells in (25, 100):
-            fe(cells, 2, "bdf2", True, tol=1e-3)
-        fe(50, 1, "bdf2", True, tol=1e-3)
-        fe(50, 2, "bdf1", True, tol=1e-3)
-        fe(50, 2, "bdf2", False, dt=20.0)
+    if quick:  # "expect": the y_com error each reaches (about twice the measured one)
+        fe(25, 2, "bdf2", True, tol=1e-3, expect=0.05)
+        fe(100, 2, "bdf2", True, tol=1e-3, expect=ACCURACY)
+        fe(50, 1, "bdf2", True, tol=1e-3, expect=0.05)
+        fe(50, 2, "bdf1", True, tol=1e-3, expect=0.06)
+        fe(50, 2, "bdf2", False, dt=20.0, expect=0.06)
         peer(50, 1e-4, 10.0)
+        runs[-1]["expect"] = ACCURACY
         return runs
     grids = (25, 50, 100, 200, 400, 800)
     for degree in (2, 1):
@@ -402,13 +401,13 @@ def sweep(quick: bool) -> list[dict]:
     cache = tempfile.mkdtemp(prefix="feseg_wp_jit_")
     for state in ("cold", "warm"):
         fe(100, 2, "bdf2", True, tol=1e-3, jit=state, cache_dir=cache)
-    # experiments (not feseg's defaults): PETSc's own LU instead of MUMPS, looser Newton
+    # experiments (not feseg's defaults): MUMPS instead of PETSc's own LU (the serial default
+    # since the stepper refactoring; MUMPS is what runs under MPI), and a looser Newton
+    for cells, tol in ((50, 1e-3), (100, 1e-3), (800, 1e-3)):
+        fe(cells, 2, "bdf2", True, tol=tol, lu="mumps")
     for cells, tol, grading in ((25, 1e-3, 0.5), (25, 1e-2, 0.5), (50, 1e-2, 0.0),
-                                (50, 1e-3, 0.0), (100, 1e-3, 0.0), (800, 1e-3, 0.0)):
-        fe(cells, 2, "bdf2", True, tol=tol, lu="petsc", **({"grading": grading} if grading
-                                                           else {}))
-    for cells, tol, grading in ((25, 1e-3, 0.5), (50, 1e-2, 0.0)):
-        fe(cells, 2, "bdf2", True, tol=tol, lu="petsc",
+                                (50, 1e-3, 0.0)):
+        fe(cells, 2, "bdf2", True, tol=tol,
            extra={"numerics.snes_rtol": 1e-4, "numerics.snes_atol": 1e-6},
            **({"grading": grading} if grading else {}))
     # the peer as written (its defaults rtol 1e-6, atol 1e-8; h updated every 1.0, close to
@@ -639,7 +638,8 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.set_xlabel("solve wall time (s), one core; feseg JIT and output excluded")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0, 0].legend(fontsize=7.5, loc="lower left")
+    if axes[0, 0].get_legend_handles_labels()[0]:
+        axes[0, 0].legend(fontsize=7.5, loc="lower left")
     fig.suptitle("Main 1D case (binary R = 2, 25°, 50/50 mixed, t = 6000): work-precision, "
                  "lines = cheapest run at each accuracy (Pareto front), faint = every run",
                  fontsize=11)
@@ -746,11 +746,13 @@ def main(argv: list[str] | None = None) -> None:
         ref_row = csv_row(REFERENCE, {**ref["meta"], "status": "ok"}, {})
         ref_row["notes"] = "the reference (errors are measured against it)"
         rows.append(ref_row)
+    problems = []
     for i, p in enumerate(runs):
         res = run_subprocess(p)
         err = errors(res, ref)
         row = csv_row(p, res, err)
         rows.append(row)
+        problems += check_run(p, row)
         msg = (f"[{i + 1}/{len(runs)}] {row['method']}, {p['cells']} cells, "
                f"{p.get('tol', p.get('dt', p.get('rtol')))}: {row['status'][:60]}")
         if err:
@@ -763,6 +765,23 @@ def main(argv: list[str] | None = None) -> None:
         shutil.rmtree(cache, ignore_errors=True)
     plot(rows, png_path)
     print(report(rows))
+    if summarise(rows)["feseg"] is None and any(p["solver"] == "feseg" for p in runs):
+        problems.append(f"no feseg run reaches {ACCURACY} d")
+    if problems:
+        print(f"feseg benchmark: {len(problems)} problem(s):", *problems, sep="\n  ",
+              file=sys.stderr)
+        sys.exit(1)
+
+
+def check_run(p: dict, row: dict) -> list[str]:
+    """What is wrong with one run: it crashed or failed, or (``p["expect"]``, the quick sweep)
+    its y_com error exceeds the accuracy it is known to reach."""
+    label = f"{row['method']}, {p['cells']} cells, {p.get('tol', p.get('dt', p.get('rtol')))}"
+    if row.get("status") != "ok":
+        return [f"{label}: {row.get('status')}"]
+    if "expect" in p and not row.get("ycom_err", math.inf) <= p["expect"]:
+        return [f"{label}: ycom_err {row.get('ycom_err', math.nan):.3g} > {p['expect']:g} d"]
+    return []
 
 
 if __name__ == "__main__":

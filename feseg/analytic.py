@@ -1,6 +1,7 @@
 """Closed-form and semi-analytic reference solutions for the feseg models (numpy/scipy only).
 
-Units (as in ``docs``/``model.md``): lengths in the particle diameter d, times in sqrt(d/g), so
+Units (as in ``docs/numerics-1d.md`` and the paper, Kumawat, Sahu & Tripathi,
+arXiv:2407.13412): lengths in the particle diameter d, times in sqrt(d/g), so
 g = d = 1; the light material density is rho_L = 6/pi, so that a particle of density ratio R_i has
 mass m_i = R_i and material density rho_i = (6/pi) R_i; stresses are in m_L g / d^2. Angles are in
 radians.
@@ -203,9 +204,9 @@ def bagnold_velocity(
         u(y) = (2/3) I_theta sqrt(phi (rho/rho_I) g cos(theta) (1 - a tan(theta)))
                [h^(3/2) - (h - y)^(3/2)].
 
-    ``model.md`` builds I on the material density (rho_I = rho, the default): rho cancels and
-    u_s = 10.22 at 25 deg, 24.36 at 29 deg for h = 24 with the seed parameters. Building I on the
-    bulk density (rho_I = phi rho) drops the factor phi.
+    feseg builds I on the material density (rho_I = rho, the default; docs/numerics-1d.md): rho
+    cancels and u_s = 10.22 at 25 deg, 24.36 at 29 deg for h = 24 with the paper's parameters.
+    Building I on the bulk density (rho_I = phi rho) drops the factor phi.
 
     Args:
         y: heights above the base, 0 <= y <= h.

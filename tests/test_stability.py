@@ -116,7 +116,7 @@ def test_shear_rate_regularisation_at_the_start_from_rest():
     assert default.completed
     assert ratio_at_5(default) == pytest.approx(1.0, abs=5e-3)
     assert all(a.reason > 0 for a in default.attempts)  # Newton never failed
-    assert max(a.its for a in default.attempts) < 25
+    assert max(a.max_its for a in default.attempts) < 25  # per Newton solve
     loose = recorded_run({**base, "rheology.shear_rate_eps": 1e-3}, scalars=False,
                          prefix="stab_rest_1e-3_")
     assert ratio_at_5(loose) > 1.08
