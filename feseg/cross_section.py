@@ -403,3 +403,24 @@ class CrossSectionModel(SteppedModelMixin):
         for name, fn in self.out_funcs.items():
             fn.interpolate(self._xdmf_exprs[name])
         return list(self.out_funcs.values())
+
+    def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+        """f_i, u_y, u_z at the Q1 nodes with their (y, z), gathered on rank 0 (None elsewhere):
+        the cross-section pictures of the paper's DEM snapshots. Collective."""
+        if state is not None:
+            self.w_tmp.x.array[:] = state
+        n = self._n_owned
+        X = self.V1.tabulate_dof_coordinates()[:n]
+        u = self.out_funcs["u"]
+        u.interpolate(self._xdmf_exprs["u"])
+        uv = u.x.array.reshape(-1, 3)[:n]
+        data = {"y": X[:, 0] * self.h / self.h_ref, "z": X[:, 1], "u_y": uv[:, 1],
+                "u_z": uv[:, 2]}
+        for name in self.cfg.names:
+            fn = self._prof_funcs[f"f_{name}"]
+            fn.interpolate(self._exprs[f"f_{name}"])
+            data[f"f_{name}"] = fn.x.array[:n]
+        gathered = {k: self.comm.gather(np.ascontiguousarray(v), root=0) for k, v in data.items()}
+        if self.comm.rank != 0:
+            return None
+        return {k: np.concatenate(v) for k, v in gathered.items()}

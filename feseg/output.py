@@ -93,8 +93,8 @@ class ProfileStore:
                     if ds.name.endswith("/xi"):
                         continue
                     ds.resize(keep, axis=0)
-                for grp in ("raw", "avg"):
-                    for k in list(fh[grp].keys()):
+                for grp in ("raw", "avg", "snapshots"):
+                    for k in list(fh.get(grp, {}).keys()):
                         if fh[grp][k].attrs["t"] > resume_t + 1e-9:
                             del fh[grp][k]
         # kept open for speed; profile sets are flushed as they are written, space-time rows
@@ -135,7 +135,7 @@ class ProfileStore:
     def write_profile(self, kind: str, t: float, data: dict[str, np.ndarray], n_avg: int = 1):
         """Write one profile set under /raw or /avg."""
         fh = self._fh
-        grp = fh[kind]
+        grp = fh.require_group(kind)
         key = f"{len(grp):03d}"
         g = grp.create_group(key)
         g.attrs["t"] = t

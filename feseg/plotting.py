@@ -148,6 +148,8 @@ def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
             names = _species(cols, fh)
             written += _profiles_figure(fh, names, outdir / "profiles.png", title, dpi)
             written += _spacetime_figures(fh, names, outdir, title, dpi)
+            if "snapshots" in fh and len(fh["snapshots"]):
+                written += section_snapshots(fh, names, outdir / "snapshots.png", title, dpi)
     written += _centre_of_mass_figure(cols, names, outdir / "centre_of_mass.png", title, dpi)
     written += _velocity_figure(cols, outdir / "velocity.png", title, dpi)
     return written
@@ -369,3 +371,39 @@ def _velocity_figure(cols: dict[str, np.ndarray], path: Path, title: str,
     ax.legend(loc="best", fontsize="small")
     _suptitle(fig, "depth-averaged and surface velocity", title)
     return _save(fig, path, dpi, metadata)
+
+
+def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
+                      dpi: int = DPI) -> list[Path]:
+    """f_i(y, z) of the cross-section at each profile time (rows: species, columns: times),
+    with the in-plane velocity (u_y, u_z) as arrows: the paper's DEM snapshots."""
+    import matplotlib.tri as mtri
+
+    plt = _pyplot()
+    snaps = sorted(((float(g.attrs["t"]), g) for g in fh["snapshots"].values()),
+                   key=lambda p: p[0])
+    ns, nt = len(names), len(snaps)
+    fig, axes = plt.subplots(ns, nt, figsize=(1.9 * nt + 1.2, 2.3 * ns + 0.6), squeeze=False,
+                             sharex=True, sharey=True, layout="constrained")
+    for j, (t, g) in enumerate(snaps):
+        y, z = g["y"][:], g["z"][:]
+        tri = mtri.Triangulation(z, y)
+        uy, uz = g["u_y"][:], g["u_z"][:]
+        every = max(1, y.size // 150)
+        for i, name in enumerate(names):
+            ax = axes[i, j]
+            im = ax.tripcolor(tri, g[f"f_{name}"][:], shading="gouraud", cmap=CMAP,
+                              vmin=0.0, vmax=1.0)
+            if np.abs(uy).max() + np.abs(uz).max() > 0:
+                ax.quiver(z[::every], y[::every], uz[::every], uy[::every], color="w",
+                          alpha=0.6, width=0.004)
+            ax.set_aspect("equal")
+            if i == 0:
+                ax.set_title(f"t = {t:g}", fontsize=9)
+            if j == 0:
+                ax.set_ylabel(f"{concentration_label(name, names)}\n$y/d$", fontsize=8)
+            if i == ns - 1:
+                ax.set_xlabel("$z/d$")
+    fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
+    _suptitle(fig, "cross-section snapshots", title)
+    return _save(fig, path, dpi)

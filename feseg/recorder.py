@@ -197,12 +197,16 @@ class Recorder:
 
     def _profile(self, tk: float, kind: str, k: int) -> None:
         prof = self.model.profiles()
+        snap = self.model.snapshot() if kind == "raw" and hasattr(self.model, "snapshot") \
+            else None
 
         def write() -> None:
             if self.store is None:
                 return
             if kind == "raw":
                 self.store.write_profile("raw", tk, prof)
+                if snap is not None:
+                    self.store.write_profile("snapshots", tk, snap)
                 return
             n, acc = self.avg_acc.get(k, (0, {}))
             acc = {key: acc.get(key, 0.0) + v for key, v in prof.items()}

@@ -118,3 +118,38 @@ def test_bad_cross_section_input_names_the_key(key, value):
     with pytest.raises(ConfigError) as e:
         load_config(cfg)
     assert e.value.key == key
+
+
+@pytest.mark.mpi
+def test_outputs_of_a_cross_section_run(outdir):
+    """diagnostics.csv with the in-plane columns, width-averaged profiles, f(y, z) snapshots at
+    the profile times, XDMF, and feseg plot's snapshot figure (on every rank count)."""
+    import h5py
+
+    from feseg.output import read_csv
+    from feseg.plotting import plot_run
+
+    cfg = _case(numerics__cells=6, numerics__cells_z=4, numerics__t_end=10.0,
+                output__profile_times=[10.0], output__xdmf_every=5.0)
+    cfg["mixture"]["initial"] = "light-near-base"
+    cfg["mixture"]["interface_width"] = 2.0
+    cfg["mixture"]["perturbation"] = {"amplitude": 0.5, "mode": 1}
+    simulate(load_config(cfg), outdir, progress=False, prefix="xs_out_")
+    if MPI.COMM_WORLD.rank == 0:
+        cols = read_csv(outdir / "diagnostics.csv")
+        for key in ("ke_plane", "v_rms_plane", "umax_plane", "f_min", "f_max",
+                    "amp_light_1", "amp_heavy_2", "illposed_fraction"):
+            assert key in cols and np.all(np.isfinite(cols[key])), key
+        assert cols["ke_plane"][-1] > 0
+        with h5py.File(outdir / "profiles.h5", "r") as fh:
+            snap = fh["snapshots/000"]
+            assert snap.attrs["t"] == 10.0
+            n = (6 + 1) * (4 + 1)  # the Q1 nodes
+            assert snap["f_light"].shape == snap["z"].shape == (n,)
+            np.testing.assert_allclose(snap["f_light"][:] + snap["f_heavy"][:], 1.0, atol=1e-12)
+            prof = fh["raw/000"]
+            assert prof["y"].shape == (6 + 1,)  # one width average per node level
+        assert (outdir / "fields.xdmf").exists() and (outdir / "fields.h5").exists()
+        written = {p.name for p in plot_run(outdir)}
+        assert {"snapshots.png", "profiles.png", "centre_of_mass.png"} <= written
+    MPI.COMM_WORLD.Barrier()
