@@ -87,7 +87,9 @@ class CrossSectionModel(SteppedModelMixin):
     captures_overturning = True
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
-                 prefix: str = "feseg_section_"):
+                 prefix: str = "feseg_section_", source=None):
+        """``source(model, tests) -> ufl.Form`` is added to the residual (manufactured
+        solutions); None for the physical model."""
         self.cfg, self.comm, self.prefix = cfg, comm, prefix
         self.N = cfg.n_species
         self.masses = [float(m) for m in cfg.masses]
@@ -122,6 +124,8 @@ class CrossSectionModel(SteppedModelMixin):
         self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
         self.stabilised = cfg["numerics.stabilisation"] in ("auto", "supg")
         self.F = self._residual()
+        if source is not None:
+            self.F += source(self, ufl.TestFunctions(self.W))
         self.bcs = self._boundary_conditions(top)
         self._build_solver(nu)
         self._build_diagnostics()
@@ -129,14 +133,15 @@ class CrossSectionModel(SteppedModelMixin):
     # ------------------------------------------------------------------ physics
     def closures(self, w: fem.Function) -> dict:
         """Every derived field of ``w`` (see the module docstring) as UFL expressions."""
-        k = self.par
         parts = ufl.split(w)
-        u, p = parts[0], parts[1]
-        if self.N > 1:
-            fu = [parts[2][i] for i in range(self.N - 1)]
-            f = [*fu, 1.0 - sum(fu)]
-        else:
-            f = [self.one]
+        fu = [parts[2][i] for i in range(self.N - 1)] if self.N > 1 else []
+        return self.closures_of(parts[0], parts[1], fu)
+
+    def closures_of(self, u: object, p: object, fu: list) -> dict:
+        """The closures of given fields u (3-vector), p and f_1..f_{N-1} (UFL expressions of
+        the state, or of SpatialCoordinate for a manufactured solution)."""
+        k = self.par
+        f = [*fu, 1.0 - sum(fu)] if self.N > 1 else [self.one]
         L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
         D = kinematics.strain_rate(L)
         gdot = kinematics.shear_rate(D, k["shear_rate_eps"])
