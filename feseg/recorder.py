@@ -231,7 +231,9 @@ class Recorder:
                 f"unstable stratification at t = {when:g}: the mixture density rises with height "
                 f"by {100 * inv:.0f}% of the species contrast (steepest near y = {ywhere:.1f}). "
                 "DEM shows a Rayleigh-Taylor-like overturning in the cross-slope (y-z) plane "
-                "here, which the 1D column model cannot capture: its mixing is much slower.",
+                "here, which the 1D column model cannot capture: its mixing is much slower. The "
+                'cross-section model (domain.kind = "cross-section", docs/model-2d.md) '
+                "resolves it.",
                 UnstableStratificationWarning, stacklevel=2)
 
     def flush(self) -> None:
