@@ -114,20 +114,26 @@ def bagnold_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
 def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     """eta(z) in d, by which the layered initial profile is displaced: f(y, z) = f_0(y - eta(z)).
 
-    ``mixture.perturbation``: mode n > 0 gives eta = A cos(2 pi n z / W); mode 0 a seeded random
-    sum of the modes m = 1..W/2 (wavelengths down to 2 d) with normal amplitudes and uniform
-    phases, scaled so that max |eta| = A. A = 0 gives the z-invariant state.
+    ``mixture.perturbation`` (amplitude A, mode n, shift s, seed):
+    * periodic sides: n > 0 gives eta = A cos(2 pi n (z - s) / W);
+    * free-slip walls: n > 0 gives eta = A cos(pi n z / W), the wall modes (n half-wavelengths;
+      a box of width W/2 with walls then holds the periodic mode-1 state of width W);
+    * n = 0: a seeded random sum of the modes m = 1..W/2 (wavelengths down to 2 d) with normal
+      amplitudes and uniform phases, scaled so that max |eta| = A.
+    A = 0 gives the z-invariant state.
     """
     p = cfg["mixture.perturbation"]
     A, n, W = p["amplitude"], p["mode"], cfg["domain.width"]
+    z = np.asarray(z, dtype=float)
     if A == 0:
         return np.zeros_like(z)
+    walls = cfg["domain.sides"] == "free-slip"
     if n > 0:
-        return A * np.cos(2 * math.pi * n * z / W)
+        return A * np.cos((math.pi if walls else 2 * math.pi) * n * (z - p["shift"]) / W)
     rng = np.random.default_rng(p["seed"])
     m = np.arange(1, max(2, int(W / 2)) + 1)
     amp, phase = rng.standard_normal(m.size), rng.uniform(0, 2 * math.pi, m.size)
-    eta = lambda s: (amp[:, None] * np.cos(2 * math.pi * m[:, None] * s / W
-                                           + phase[:, None])).sum(axis=0)
-    scale = np.abs(eta(np.linspace(0.0, W, 4001))).max()
-    return A * eta(np.asarray(z, dtype=float)) / scale
+    k = (math.pi if walls else 2 * math.pi) * m[:, None] / W
+    eta = lambda s: (amp[:, None] * np.cos(k * s + (0.0 if walls else phase[:, None])))
+    scale = np.abs(eta(np.linspace(0.0, W, 4001)).sum(axis=0)).max()
+    return A * eta(z - p["shift"]).sum(axis=0) / scale

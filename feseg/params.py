@@ -40,7 +40,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "initial": "mixed",
         "interface_width": 0.5,
         "initial_velocity": "rest",
-        "perturbation": {"amplitude": 0.0, "mode": 1, "seed": 0},
+        "perturbation": {"amplitude": 0.0, "mode": 1, "shift": 0.0, "seed": 0},
     },
     "segregation": {"c": 3.0, "b": 0.041, "pressure_floor": "auto"},
     "rheology": {
@@ -402,7 +402,13 @@ def _validate_domain(merged: dict) -> None:
                           f"must be an integer in [0, 1000]; 0 = seeded random (got {mode!r})")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("mixture.perturbation.seed", f"must be an integer >= 0 (got {seed!r})")
-    pert["amplitude"] = float(amp)
+    shift = pert["shift"]
+    if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):
+        raise ConfigError("mixture.perturbation.shift", f"must be a number in d (got {shift!r})")
+    if dom["sides"] == "free-slip" and shift != 0:
+        raise ConfigError("mixture.perturbation.shift", "must be 0 with free-slip walls (the "
+                          "wall modes are pinned to the walls)")
+    pert["amplitude"], pert["shift"] = float(amp), float(shift)
 
 
 def _check_steady_flow_exists(cfg: Config) -> None:

@@ -101,13 +101,13 @@ class PeriodicMap:
         self.V = V
         self.comm = V.mesh.comm
         self.directions = [(int(a), float(lo), float(hi)) for a, lo, hi in directions]
-        if not self.directions:
-            raise ValueError("PeriodicMap needs at least one periodic direction")
         if any(hi <= lo for _, lo, hi in self.directions):
             raise ValueError("each periodic direction needs lo < hi")
         if len({a for a, _, _ in self.directions}) < len(self.directions):
             raise ValueError("periodic directions must have distinct axes")
-        self.tol = tol if tol is not None else 1e-8 * max(h - lo for _, lo, h in self.directions)
+        # no direction: P is the identity (a wall-bounded problem through the same solver)
+        self.tol = tol if tol is not None else 1e-8 * max(
+            [h - lo for _, lo, h in self.directions] or [1.0])
         imap, bs = V.dofmap.index_map, V.dofmap.index_map_bs
         self.n_owned = imap.size_local * bs
         fields = self._owned_fields(_leaves(V))
@@ -132,8 +132,12 @@ class PeriodicMap:
         for X, dofs in leaves:
             own = dofs < self.n_owned
             Xo, do = X[own], dofs[own]
-            hi = np.column_stack([np.abs(Xo[:, a] - h) < self.tol for a, _, h in self.directions])
-            lo = np.column_stack([np.abs(Xo[:, a] - l) < self.tol for a, l, _ in self.directions])
+            nd = len(self.directions)
+            hi = np.zeros((Xo.shape[0], nd), dtype=bool)
+            lo = np.zeros((Xo.shape[0], nd), dtype=bool)
+            for j, (a, l, h) in enumerate(self.directions):
+                hi[:, j] = np.abs(Xo[:, a] - h) < self.tol
+                lo[:, j] = np.abs(Xo[:, a] - l) < self.tol
             fields.append((Xo, do, hi, lo))
             count += np.bincount(do, minlength=self.n_owned)
         if np.any(count != 1):

@@ -153,3 +153,68 @@ def test_outputs_of_a_cross_section_run(outdir):
         written = {p.name for p in plot_run(outdir)}
         assert {"snapshots.png", "profiles.png", "centre_of_mass.png"} <= written
     MPI.COMM_WORLD.Barrier()
+
+
+def _fields(model) -> dict:
+    """Nodal values of u (3), p and f keyed by sub-space, with their (y, z) coordinates."""
+    out = {}
+    for sub in range(model.W.num_sub_spaces):
+        V, idx = model.W.sub(sub).collapse()
+        X = V.tabulate_dof_coordinates()[:, :2]
+        bs = V.dofmap.index_map_bs
+        out[sub] = (X, model.w.x.array[np.asarray(idx).ravel()].reshape(X.shape[0], bs))
+    return out
+
+
+def _short_lnb(prefix: str, **over):
+    cfg = _case(numerics__cells=8, numerics__cells_z=10, numerics__t_end=30.0,
+                output__every=10.0)
+    cfg["mixture"].update(initial="light-near-base", interface_width=3.0)
+    cfg["mixture"]["perturbation"] = {"amplitude": 0.5, "mode": 1}
+    for key, v in over.items():
+        sec, k = key.split("__")
+        (cfg["mixture"]["perturbation"] if sec == "pert" else cfg[sec])[k] = v
+    return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix)
+
+
+def test_a_shifted_start_gives_the_shifted_solution():
+    """Periodic in z: the perturbation shifted by 3 cells (6 d) gives, at t = 30, the solution
+    shifted by 6 d, node by node (translation invariance of the periodic constraint)."""
+    a = _fields(_short_lnb("shift_a_").model)
+    b = _fields(_short_lnb("shift_b_", pert__shift=6.0).model)
+    for sub, (Xa, va) in a.items():
+        Xb, vb = b[sub]
+        key = lambda X, s: np.round(X[:, 0], 6) * 1e3 + np.round((X[:, 1] - s) % 20.0, 6) % 20.0
+        ia, ib = np.argsort(key(Xa, 0.0)), np.argsort(key(Xb, 6.0))
+        ka, kb = key(Xa, 0.0)[ia], key(Xb, 6.0)[ib]
+        # nodes at z = 0 and z = W are the same periodic node: compare the unique ones
+        _, ua = np.unique(ka, return_index=True)
+        _, ub = np.unique(kb, return_index=True)
+        np.testing.assert_allclose(vb[ib][ub], va[ia][ua], rtol=1e-7, atol=1e-9,
+                                   err_msg=f"sub-space {sub}")
+
+
+def test_free_slip_half_box_is_the_mirror_symmetric_periodic_box():
+    """A cos mode of the periodic box of width 20 is mirror-symmetric about z = 0 and z = 10,
+    so free-slip walls at those planes (width 10, wall mode 1) must give the same flow on
+    [0, 10], node by node: the periodic constraint and the wall conditions against each other."""
+    per = _fields(_short_lnb("mirror_p_").model)
+    cfg = _case(numerics__cells=8, numerics__cells_z=5, numerics__t_end=30.0,
+                output__every=10.0)
+    cfg["domain"].update(sides="free-slip", width=10.0)
+    cfg["mixture"].update(initial="light-near-base", interface_width=3.0)
+    cfg["mixture"]["perturbation"] = {"amplitude": 0.5, "mode": 1}
+    res = simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="mirror_w_")
+    wall = _fields(res.model)
+    assert res.rows[-1]["ke_plane"] > 0
+    for sub, (Xw, vw) in wall.items():
+        Xp, vp = per[sub]
+        keep = Xp[:, 1] <= 10.0 + 1e-9
+        key = lambda X: np.round(X[:, 0], 8) * 1e3 + np.round(X[:, 1], 8)
+        iw, ip = np.argsort(key(Xw)), np.argsort(key(Xp[keep]))
+        np.testing.assert_allclose(vw[iw], vp[keep][ip], rtol=1e-6, atol=1e-8,
+                                   err_msg=f"sub-space {sub}")
+    # the half box has half the section: the same depth-averaged profiles and y_com
+    row_p = _short_lnb("mirror_p_").rows[-1]
+    assert res.rows[-1]["ycom_light"] == pytest.approx(row_p["ycom_light"], rel=1e-8)
