@@ -82,6 +82,18 @@ class SteppedModelMixin:
             return high
         return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
 
+    def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
+        """Interpolate the expressions ``self._exprs`` (all, or ``fields``) into ``funcs`` and
+        gather their owned values on rank 0: {name: [array per rank]} there, None elsewhere."""
+        data = {}
+        for n, e in self._exprs.items():
+            if fields is not None and n not in fields:
+                continue
+            fn = funcs[n]
+            fn.interpolate(e)
+            data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)
+        return data if self.comm.rank == 0 else None
+
     def implied_height(self, state: np.ndarray) -> float:
         """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
         phi = self.mean_packing_fraction(state)
@@ -383,14 +395,8 @@ class ChuteModel(SteppedModelMixin):
         plus y; on rank 0 (None elsewhere). Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        data = {}
-        for n, e in self._exprs.items():
-            if fields is not None and n not in fields:
-                continue
-            fn = self.out_funcs[n]
-            fn.interpolate(e)
-            data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)
-        if self.comm.rank != 0:
+        data = self.gather_fields(self.out_funcs, fields)
+        if data is None:
             return None
         res = {n: np.concatenate(v)[self._order] for n, v in data.items()}
         res["y"] = self.xi * self.h

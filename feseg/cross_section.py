@@ -389,14 +389,8 @@ class CrossSectionModel(SteppedModelMixin):
         (None elsewhere). Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        data = {}
-        for n, e in self._exprs.items():
-            if fields is not None and n not in fields:
-                continue
-            fn = self._prof_funcs[n]
-            fn.interpolate(e)
-            data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)
-        if self.comm.rank != 0:
+        data = self.gather_fields(self._prof_funcs, fields)
+        if data is None:
             return None
         res = {n: np.bincount(self._bins, self._weights * np.concatenate(v)) / self._wsum
                for n, v in data.items()}

@@ -389,14 +389,14 @@ def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
         y, z = g["y"][:], g["z"][:]
         tri = mtri.Triangulation(z, y)
         uy, uz = g["u_y"][:], g["u_z"][:]
-        every = max(1, y.size // 150)
+        arrows = _lattice(y, z, 12)
         for i, name in enumerate(names):
             ax = axes[i, j]
             im = ax.tripcolor(tri, g[f"f_{name}"][:], shading="gouraud", cmap=CMAP,
                               vmin=0.0, vmax=1.0)
             if np.abs(uy).max() + np.abs(uz).max() > 0:
-                ax.quiver(z[::every], y[::every], uz[::every], uy[::every], color="w",
-                          alpha=0.6, width=0.004)
+                ax.quiver(z[arrows], y[arrows], uz[arrows], uy[arrows], color="w",
+                          alpha=0.7, width=0.006)
             ax.set_aspect("equal")
             if i == 0:
                 ax.set_title(f"t = {t:g}", fontsize=9)
@@ -407,3 +407,12 @@ def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
     fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
     _suptitle(fig, "cross-section snapshots", title)
     return _save(fig, path, dpi)
+
+
+def _lattice(y: np.ndarray, z: np.ndarray, n: int) -> np.ndarray:
+    """Mask of the nodes on a coarse lattice of about n x n of the node levels (for arrows)."""
+    ly, lz = np.round(y, 6), np.round(z, 6)
+    ys, zs = np.unique(ly), np.unique(lz)
+    keep_y = ys[:: max(1, ys.size // n)]
+    keep_z = zs[:: max(1, zs.size // n)]
+    return np.isin(ly, keep_y) & np.isin(lz, keep_z)
