@@ -33,6 +33,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="log rejected steps even with --quiet")
     pl = sub.add_parser("plot", help="make PNG figures from a run folder")
     pl.add_argument("outdir", type=Path)
+    ex = sub.add_parser("profile", help="write a run's (width-averaged) profile at time T as "
+                        "a CSV y,f_1..f_N, the initial state of another run (the hand-off)")
+    ex.add_argument("outdir", type=Path)
+    ex.add_argument("--time", type=float, required=True, help="a profile time of the run")
+    ex.add_argument("--average", action="store_true",
+                    help="the 20-snapshot average instead of the raw profile")
+    ex.add_argument("--csv", type=Path, required=True, help="the CSV file to write")
     return p
 
 
@@ -66,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.cmd == "run":
             return _run(args, comm)
+        if args.cmd == "profile":
+            return _profile(args)
         return _plot(args.outdir)
     except ConfigError as e:
         if comm.rank == 0:
@@ -122,6 +131,18 @@ def _plot(outdir: Path) -> int:
 
     for p in plot_run(outdir):
         print(f"feseg: wrote {p}")
+    return 0
+
+
+def _profile(args: argparse.Namespace) -> int:
+    """Write the profile of ``args.outdir`` at ``args.time`` as a CSV (rank 0)."""
+    if MPI.COMM_WORLD.rank != 0:
+        return 0
+    from feseg.output import export_profile
+
+    path = export_profile(args.outdir, args.time, args.csv, "avg" if args.average else "raw")
+    print(f"feseg: wrote {path} (use it as mixture.initial, with numerics.t_start = "
+          f"{args.time:g})")
     return 0
 
 

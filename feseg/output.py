@@ -152,3 +152,33 @@ def read_profiles(path: str | Path, kind: str = "raw") -> list[tuple[float, dict
         for g in fh[kind].values():
             out.append((float(g.attrs["t"]), {k: g[k][:] for k in g}))
     return sorted(out, key=lambda p: p[0])
+
+
+def export_profile(outdir: str | Path, t: float, csv_path: str | Path, kind: str = "raw") -> Path:
+    """Write the profile of the run in ``outdir`` at time ``t`` (``raw`` or ``avg``) as a CSV
+    ``y,f_<name>...``: the initial state of another run (1D from a width-averaged 2D state, or
+    a 2D section extruded from a 1D one). f is clipped to [0, 1] and rescaled to sum 1 per row
+    (round-off excursions). Raises ConfigError if there is no such profile."""
+    from feseg.params import ConfigError
+
+    path = Path(outdir) / "profiles.h5"
+    if not path.exists():
+        raise ConfigError("outdir", f"{outdir} holds no profiles.h5 (is it a feseg run folder?)")
+    profiles = read_profiles(path, kind)
+    times = [tp for tp, _ in profiles]
+    match = [p for tp, p in profiles if abs(tp - t) < 1e-9]
+    if not match:
+        raise ConfigError("--time", f"no {kind} profile at t = {t:g} in {path}; the run has "
+                          f"{', '.join(f'{x:g}' for x in times) or 'none'}")
+    with h5py.File(path, "r") as fh:
+        names = [str(n) for n in fh.attrs["species"]]
+    prof = match[0]
+    out = Path(csv_path)
+    # round-off excursions outside [0, 1] are clipped and each row rescaled to sum 1
+    f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
+    f /= f.sum(axis=0)
+    cols = [prof["y"], *f]
+    header = "y," + ",".join(f"f_{n}" for n in names)
+    np.savetxt(out, np.column_stack(cols), delimiter=",", header=header, comments="",
+               fmt="%.12g")
+    return out

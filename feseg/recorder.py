@@ -146,10 +146,7 @@ class Recorder:
         # a killed writer can leave fields.h5 unopenable: a resumed run starts a new series
         name = "fields.xdmf" if resume_t is None else f"fields_resumed_t{resume_t:g}.xdmf"
         self.xdmf = XDMFFile(self.comm, str(outdir / name), "w")
-        h_now = model.h
-        model.set_height(model.h_ref)  # frames live on the reference grid [0, h_min]
-        self.xdmf.write_mesh(model.msh)
-        model.set_height(h_now)
+        self.frames = 0
 
     def emit_until(self, hist: History, t_hi: float) -> None:
         """Emit every event with time <= t_hi on the polynomial through ``hist``."""
@@ -171,10 +168,24 @@ class Recorder:
         elif kind in ("raw", "avg"):
             self._profile(tk, kind, k)
         elif kind == "xdmf" and self.xdmf is not None:
-            for fn in model.xdmf_fields():
-                self.xdmf.write_function(fn, tk)
+            self._frame(tk)
         model.set_height(h_save)
         self.stats.output_s += time.perf_counter() - tt
+
+    def _frame(self, tk: float) -> None:
+        """One ParaView frame on the true geometry: the mesh at this frame's h(t) is written
+        under its own name (mesh_<n>) and the fields refer to it, so the layer dilates."""
+        msh, name = self.model.msh, self.model.msh.name
+        grid = f"mesh_{self.frames}"
+        msh.name = grid
+        try:
+            self.xdmf.write_mesh(msh)
+        finally:
+            msh.name = name
+        xpath = f"/Xdmf/Domain/Grid[@GridType='Uniform'][@Name='{grid}']"
+        for fn in self.model.xdmf_fields():
+            self.xdmf.write_function(fn, tk, mesh_xpath=xpath)
+        self.frames += 1
 
     def _diag_row(self, tk: float, hk: float) -> None:
         st = self.stats

@@ -218,3 +218,35 @@ def test_free_slip_half_box_is_the_mirror_symmetric_periodic_box():
     # the half box has half the section: the same depth-averaged profiles and y_com
     row_p = _short_lnb("mirror_p_").rows[-1]
     assert res.rows[-1]["ycom_light"] == pytest.approx(row_p["ycom_light"], rel=1e-8)
+
+
+def test_hand_off_from_the_column_through_a_profile_csv(tmp_path):
+    """`feseg profile DIR --time T --csv F` writes a run's profile; a cross-section started from
+    it at numerics.t_start = T begins with the column's concentrations on its own initial
+    height (the CSV's y is rescaled to the new surface, and the flow restarts from
+    mixture.initial_velocity, as the paper restarts from DEM profiles): y_com / h agrees to the
+    interpolation error between the meshes, and the inventory is kept."""
+    from feseg.cli import main
+
+    col = _case("column", numerics__cells=24, numerics__t_end=50.0, output__every=10.0)
+    col["mixture"]["initial"] = "light-near-base"
+    col["output"]["profile_times"] = [50.0]
+    res = simulate(load_config(col), tmp_path / "col", comm=MPI.COMM_SELF, progress=False,
+                   prefix="handoff_col_")
+    csv = tmp_path / "at50.csv"
+    assert main(["profile", str(tmp_path / "col"), "--time", "50", "--csv", str(csv)]) == 0
+    assert main(["profile", str(tmp_path / "col"), "--time", "60", "--csv", str(csv)]) == 2
+    sec = _case(numerics__cells=24, numerics__cells_z=2, numerics__t_end=60.0,
+                output__every=10.0)
+    sec["mixture"]["initial"] = str(csv)
+    sec["numerics"]["t_start"] = 50.0
+    out = simulate(load_config(sec), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="handoff_sec_")
+    first, end = out.rows[0], res.rows[-1]
+    assert first["t"] == 50.0
+    for name in ("light", "heavy"):
+        assert first[f"ycom_{name}"] / first["h"] == pytest.approx(
+            end[f"ycom_{name}"] / end["h"], abs=1e-3)
+        assert first[f"mean_f_{name}"] == pytest.approx(end[f"mean_f_{name}"], abs=1e-3)
+        m = [r[f"mean_f_{name}"] for r in out.rows]
+        np.testing.assert_allclose(m, m[0], rtol=1e-10)

@@ -73,6 +73,13 @@ def test_outputs_of_a_run(binary, outdir):
         assert np.all(avg[0]["v_x"][1:] < raw50["v_x"][1:])
     xdmf = (outdir / "fields.xdmf").read_text()
     assert xdmf.count('<Attribute Name="f_light"') == 3  # t = 0, 50, 100
+    # every frame is on the true geometry: its own mesh, whose top is h(t) of the CSV row
+    h = {r["t"]: r["h"] for r in res.rows}
+    with h5py.File(outdir / "fields.h5") as fh:
+        tops = [fh[f"Mesh/mesh_{k}/geometry"][:, 0].max() for k in range(3)]
+    np.testing.assert_allclose(tops, [h[0.0], h[50.0], h[100.0]], rtol=1e-12)
+    assert tops[2] > tops[0] * 1.03  # the layer dilates from rest
+    assert "[@Name='mesh_2']" in xdmf
     cfg = (outdir / "config.toml").read_text()
     assert "feseg 0.1.0" in cfg and "theta_deg = 25.0" in cfg
     assert load_config(outdir / "config.toml").sections == res.model.cfg.sections
