@@ -230,39 +230,27 @@ class ChuteModel(SteppedModelMixin):
         F += lithostatic_residual(cl.sigma, q, weight, normal_up, dx)
         self.F = F
 
-        # no slip at the base
+        self.bcs = self._boundary_conditions()
+        self.prefix = prefix
+        self.problem = dolfinx.fem.petsc.NonlinearProblem(
+            F, self.w, bcs=self.bcs, petsc_options_prefix=prefix,
+            petsc_options=newton_options(nu, _direct_solver(comm)))
+        self.snes = self.problem.solver
+        self._build_diagnostics(dx)
+
+    def _boundary_conditions(self) -> list[fem.DirichletBC]:
+        """No slip at the base (v_x = 0) and sigma = 0 at the free surface."""
         fdim = self.msh.topology.dim - 1
         base = mesh.locate_entities_boundary(self.msh, fdim, lambda x: np.isclose(x[0], 0.0))
         V0, _ = self.W.sub(0).collapse()
-        zero = fem.Function(V0)
         dofs = fem.locate_dofs_topological((self.W.sub(0), V0), fdim, base)
         top = mesh.locate_entities_boundary(self.msh, fdim,
                                             lambda x: np.isclose(x[0], self.h_ref))
         sub_s = self.W.sub(self.W.num_sub_spaces - 1)
         Vs, _ = sub_s.collapse()
         dofs_s = fem.locate_dofs_topological((sub_s, Vs), fdim, top)
-        self.bcs = [fem.dirichletbc(zero, dofs, self.W.sub(0)),
-                    fem.dirichletbc(fem.Function(Vs), dofs_s, sub_s)]
-
-        opts = {
-            "snes_type": "newtonls",
-            "snes_linesearch_type": "bt",
-            "snes_atol": nu["snes_atol"],
-            "snes_rtol": nu["snes_rtol"],
-            "snes_stol": 1e-12,
-            "snes_max_it": nu["snes_max_it"],
-            "snes_force_iteration": True,
-            "snes_divergence_tolerance": -1,
-            "ksp_type": "preonly",
-            "pc_type": "lu",
-            "pc_factor_mat_solver_type": _direct_solver(comm),
-        }
-        self.prefix = prefix
-        self.problem = dolfinx.fem.petsc.NonlinearProblem(
-            F, self.w, bcs=self.bcs, petsc_options_prefix=prefix, petsc_options=opts
-        )
-        self.snes = self.problem.solver
-        self._build_diagnostics(dx)
+        return [fem.dirichletbc(fem.Function(V0), dofs, self.W.sub(0)),
+                fem.dirichletbc(fem.Function(Vs), dofs_s, sub_s)]
 
     # ------------------------------------------------------------------ closures
     def closures(self, w: fem.Function, light: bool = False) -> Closures:
@@ -401,6 +389,16 @@ class ChuteModel(SteppedModelMixin):
         res = {n: np.concatenate(v)[self._order] for n, v in data.items()}
         res["y"] = self.xi * self.h
         return res
+
+
+def newton_options(nu: dict, lu_solver: str) -> dict:
+    """PETSc options of every model's Newton solve: newtonls with a backtracking line search,
+    the ``numerics.snes_*`` tolerances, at least one iteration, direct LU."""
+    return {"snes_type": "newtonls", "snes_linesearch_type": "bt",
+            "snes_atol": nu["snes_atol"], "snes_rtol": nu["snes_rtol"], "snes_stol": 1e-12,
+            "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
+            "snes_divergence_tolerance": -1, "ksp_type": "preonly", "pc_type": "lu",
+            "pc_factor_mat_solver_type": lu_solver}
 
 
 def segregation_pressure_floor(cfg: Config) -> float:

@@ -42,7 +42,13 @@ import ufl
 from dolfinx import fem, mesh
 
 from feseg import initial, kinematics, rheology, segregation
-from feseg.chute import SteppedModelMixin, friction, model_constants, reason_name
+from feseg.chute import (
+    SteppedModelMixin,
+    friction,
+    model_constants,
+    newton_options,
+    reason_name,
+)
 from feseg.forms import (
     cauchy_stress,
     continuity_residual,
@@ -221,13 +227,10 @@ class CrossSectionModel(SteppedModelMixin):
         """One SNES on the periodic (reduced) space with the lid-pressure multiplier."""
         dirs = [(1, 0.0, self.width)] if self.cfg["domain.sides"] == "periodic" else []
         self.pm = PeriodicMap(self.W, dirs)
-        opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
-                "snes_atol": nu["snes_atol"], "snes_rtol": nu["snes_rtol"], "snes_stol": 1e-12,
-                "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
-                "snes_divergence_tolerance": -1, "ksp_type": "preonly", "pc_type": "lu",
-                "pc_factor_mat_solver_type": "mumps"}
-        if not PETSc.Sys().hasExternalPackage("mumps"):
-            opts.update(lu_options(self.comm))
+        # MUMPS pivots (the saddle point has a zero pressure block); PETSc's LU does not
+        lu = "mumps" if PETSc.Sys().hasExternalPackage("mumps") else \
+            lu_options(self.comm)["pc_factor_mat_solver_type"]
+        opts = newton_options(nu, lu)
         q = ufl.TestFunctions(self.W)[1]
         self.problem = PeriodicNonlinearProblem(
             self.F, self.w, self.bcs, self.pm, petsc_options_prefix=self.prefix,

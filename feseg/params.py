@@ -209,6 +209,20 @@ def _resolve_profile_path(raw: dict, folder: Path) -> None:
 
 def validate(raw: dict) -> Config:
     """Merge ``raw`` over :data:`DEFAULTS` and check every key; raise :class:`ConfigError`."""
+    merged = _merge(raw)
+    _validate_mixture(merged)
+    _validate_domain(merged)
+    _validate_physics(merged)
+    _validate_numerics(merged)
+    _validate_output(merged)
+    cfg = Config(merged)
+    _check_steady_flow_exists(cfg)
+    return cfg
+
+
+def _merge(raw: dict) -> dict[str, dict[str, Any]]:
+    """The defaults with ``raw`` merged in; unknown sections or keys and missing required keys
+    raise ConfigError."""
     merged: dict[str, dict[str, Any]] = copy.deepcopy(DEFAULTS)
     for sec, vals in raw.items():
         if sec not in merged:
@@ -235,29 +249,37 @@ def validate(raw: dict) -> Config:
         if k not in merged[sec]:
             raise ConfigError(key, "is required")
 
-    def num(key: str, lo: float | None = None, hi: float | None = None, *, open_lo=False,
-            integer=False) -> None:
-        sec, k = key.split(".")
-        v = merged[sec][k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(key, f"must be a number (got {v!r})")
-        if integer and int(v) != v:
-            raise ConfigError(key, f"must be an integer (got {v!r})")
-        if not math.isfinite(v):
-            raise ConfigError(key, f"must be finite (got {v!r})")
-        rng = f"{'(' if open_lo else '['}{lo}, {hi if hi is not None else 'inf'}]"
-        if lo is not None and (v < lo or (open_lo and v == lo)):
-            raise ConfigError(key, f"must lie in {rng} (got {v!r})")
-        if hi is not None and v > hi:
-            raise ConfigError(key, f"must lie in {rng} (got {v!r})")
-        merged[sec][k] = int(v) if integer else float(v)
+    return merged
 
-    def choice(key: str) -> None:
-        sec, k = key.split(".")
-        if merged[sec][k] not in _CHOICES[key]:
-            raise ConfigError(key, f"must be one of {', '.join(_CHOICES[key])} "
-                                   f"(got {merged[sec][k]!r})")
 
+def _num(merged: dict, key: str, lo: float | None = None, hi: float | None = None, *,
+         open_lo: bool = False, integer: bool = False) -> None:
+    """Check that merged[key] is a finite number in [lo, hi] ((lo, hi] with open_lo)."""
+    sec, k = key.split(".")
+    v = merged[sec][k]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(key, f"must be a number (got {v!r})")
+    if integer and int(v) != v:
+        raise ConfigError(key, f"must be an integer (got {v!r})")
+    if not math.isfinite(v):
+        raise ConfigError(key, f"must be finite (got {v!r})")
+    rng = f"{'(' if open_lo else '['}{lo}, {hi if hi is not None else 'inf'}]"
+    if lo is not None and (v < lo or (open_lo and v == lo)):
+        raise ConfigError(key, f"must lie in {rng} (got {v!r})")
+    if hi is not None and v > hi:
+        raise ConfigError(key, f"must lie in {rng} (got {v!r})")
+    merged[sec][k] = int(v) if integer else float(v)
+
+def _choice(merged: dict, key: str) -> None:
+    """Check that merged[key] is one of its allowed words."""
+    sec, k = key.split(".")
+    if merged[sec][k] not in _CHOICES[key]:
+        raise ConfigError(key, f"must be one of {', '.join(_CHOICES[key])} "
+                               f"(got {merged[sec][k]!r})")
+
+
+def _validate_mixture(merged: dict) -> None:
+    """mixture.*: names, density ratios, composition, initial state."""
     mix = merged["mixture"]
     names = mix["names"]
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
@@ -297,67 +319,76 @@ def validate(raw: dict) -> Config:
                 f"{init!r} is neither",
             )
         mix["initial"] = str(p.resolve())
-    num("mixture.interface_width", 0.0)
-    _validate_domain(merged)
-    choice("mixture.initial_velocity")
+    _num(merged, "mixture.interface_width", 0.0)
+    _choice(merged, "mixture.initial_velocity")
 
-    num("chute.theta_deg", 0.0, 90.0, open_lo=True)
-    num("chute.h_min", 0.0, open_lo=True)
-    num("segregation.c", 0.0, open_lo=True)
-    num("segregation.b", 0.0)
+
+def _validate_physics(merged: dict) -> None:
+    """chute.*, segregation.*, rheology.*."""
+    _num(merged, "chute.theta_deg", 0.0, 90.0, open_lo=True)
+    _num(merged, "chute.h_min", 0.0, open_lo=True)
+    _num(merged, "segregation.c", 0.0, open_lo=True)
+    _num(merged, "segregation.b", 0.0)
     if merged["segregation"]["pressure_floor"] != "auto":
         if isinstance(merged["segregation"]["pressure_floor"], str):
             raise ConfigError("segregation.pressure_floor",
                               'must be "auto" or a number in [0.0, 10.0]')
-        num("segregation.pressure_floor", 0.0, 10.0)
+        _num(merged, "segregation.pressure_floor", 0.0, 10.0)
     rh = merged["rheology"]
-    num("rheology.mu_s", 0.0, open_lo=True)
-    num("rheology.mu_m", 0.0, open_lo=True)
+    _num(merged, "rheology.mu_s", 0.0, open_lo=True)
+    _num(merged, "rheology.mu_m", 0.0, open_lo=True)
     if rh["mu_m"] <= rh["mu_s"]:
         raise ConfigError("rheology.mu_m", f"must exceed rheology.mu_s = {rh['mu_s']:.4g}")
-    num("rheology.I0", 0.0, open_lo=True)
-    num("rheology.phi_max", 0.0, 1.0, open_lo=True)
-    num("rheology.beta", 0.0)
-    choice("rheology.anisotropy")
-    num("rheology.a_constant", 0.0, 1.0)
-    num("rheology.shear_rate_eps", 0.0, 1.0, open_lo=True)
-    num("rheology.pressure_min", 0.0, 1.0, open_lo=True)
-    choice("rheology.regularisation")
+    _num(merged, "rheology.I0", 0.0, open_lo=True)
+    _num(merged, "rheology.phi_max", 0.0, 1.0, open_lo=True)
+    _num(merged, "rheology.beta", 0.0)
+    _choice(merged, "rheology.anisotropy")
+    _num(merged, "rheology.a_constant", 0.0, 1.0)
+    _num(merged, "rheology.shear_rate_eps", 0.0, 1.0, open_lo=True)
+    _num(merged, "rheology.pressure_min", 0.0, 1.0, open_lo=True)
+    _choice(merged, "rheology.regularisation")
 
+
+def _validate_numerics(merged: dict) -> None:
+    """numerics.*."""
     nu = merged["numerics"]
-    num("numerics.cells", 2, 10**7, integer=True)
-    num("numerics.degree", 1, 3, integer=True)
-    num("numerics.t_start", 0.0)
-    num("numerics.t_end", 0.0, open_lo=True)
+    _num(merged, "numerics.cells", 2, 10**7, integer=True)
+    _num(merged, "numerics.degree", 1, 3, integer=True)
+    _num(merged, "numerics.t_start", 0.0)
+    _num(merged, "numerics.t_end", 0.0, open_lo=True)
     if nu["t_start"] >= nu["t_end"]:
         raise ConfigError("numerics.t_start", f"must be below numerics.t_end = {nu['t_end']:g}")
-    choice("numerics.integrator")
+    _choice(merged, "numerics.integrator")
     if not isinstance(nu["adaptive"], bool):
         raise ConfigError("numerics.adaptive", "must be true or false")
-    num("numerics.dt", 0.0, open_lo=True)
-    num("numerics.dt_min", 0.0, open_lo=True)
-    num("numerics.dt_max", 0.0, open_lo=True)
-    num("numerics.v_rtol", 0.0, 1.0, open_lo=True)
-    num("numerics.f_atol", 0.0, 1.0, open_lo=True)
-    num("numerics.bounds_tolerance", 0.0, 0.5)
-    num("numerics.max_rejections", 1, 1000, integer=True)
-    choice("numerics.layer_height")
-    num("numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
-    choice("numerics.stabilisation")
+    _num(merged, "numerics.dt", 0.0, open_lo=True)
+    _num(merged, "numerics.dt_min", 0.0, open_lo=True)
+    _num(merged, "numerics.dt_max", 0.0, open_lo=True)
+    _num(merged, "numerics.v_rtol", 0.0, 1.0, open_lo=True)
+    _num(merged, "numerics.f_atol", 0.0, 1.0, open_lo=True)
+    _num(merged, "numerics.bounds_tolerance", 0.0, 0.5)
+    _num(merged, "numerics.max_rejections", 1, 1000, integer=True)
+    _choice(merged, "numerics.layer_height")
+    _num(merged, "numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
+    _choice(merged, "numerics.stabilisation")
     if nu["dt_min"] >= nu["dt"]:
         raise ConfigError("numerics.dt_min", f"must be below numerics.dt = {nu['dt']:g}")
     if nu["dt_min"] > nu["dt_max"]:
         raise ConfigError("numerics.dt_min", f"must not exceed numerics.dt_max = {nu['dt_max']:g}")
-    num("numerics.surface_grading", 0.0, 0.9)
-    num("numerics.snes_atol", 0.0)
-    num("numerics.snes_rtol", 0.0, 1.0)
-    num("numerics.snes_max_it", 1, 1000, integer=True)
+    _num(merged, "numerics.surface_grading", 0.0, 0.9)
+    _num(merged, "numerics.snes_atol", 0.0)
+    _num(merged, "numerics.snes_rtol", 0.0, 1.0)
+    _num(merged, "numerics.snes_max_it", 1, 1000, integer=True)
 
+
+def _validate_output(merged: dict) -> None:
+    """output.*."""
+    nu = merged["numerics"]
     out = merged["output"]
-    num("output.every", 0.0, open_lo=True)
-    num("output.xdmf_every", 0.0, open_lo=True)
-    num("output.checkpoint_every", 0.0, open_lo=True)
-    num("output.progress_every_s", 0.0)
+    _num(merged, "output.every", 0.0, open_lo=True)
+    _num(merged, "output.xdmf_every", 0.0, open_lo=True)
+    _num(merged, "output.checkpoint_every", 0.0, open_lo=True)
+    _num(merged, "output.progress_every_s", 0.0)
     for key in ("every", "xdmf_every"):
         if nu["t_end"] / out[key] > 1e6:
             raise ConfigError(f"output.{key}", f"gives more than 10^6 outputs to t_end = "
@@ -371,10 +402,6 @@ def validate(raw: dict) -> Config:
     if any(not math.isfinite(x) or x < 0 for x in pt):
         raise ConfigError("output.profile_times", f"times must be finite and >= 0 (got {pt!r})")
     out["profile_times"] = sorted(float(x) for x in pt)
-
-    cfg = Config(merged)
-    _check_steady_flow_exists(cfg)
-    return cfg
 
 
 def _validate_domain(merged: dict) -> None:
