@@ -84,7 +84,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="the two coarsest meshes only")
     args = ap.parse_args(argv)
     meshes = MESHES[:2] if args.quick else MESHES
-    rows = [run_one(ny, nz, st) for st in ("supg", "none") for ny, nz in meshes]
+    rows = []
+    for st in ("supg", "none"):
+        for ny, nz in meshes:
+            rows.append(run_one(ny, nz, st))
+            r = rows[-1]
+            print(f"{st} {ny} x {nz}: {r['status']}, {r.get('steps', '-')} steps, "
+                  f"wall {r['wall_s']:.1f} s", flush=True)
     keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in rows[0], k))
     RESULTS.parent.mkdir(exist_ok=True)
     with RESULTS.open("w", newline="") as fh:
