@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in rows[0], k))
     RESULTS.parent.mkdir(exist_ok=True)
     with RESULTS.open("w", newline="") as fh:
-        cmd = [".venv/bin/python", "-m", "benchmarks.section_convergence", *(argv or [])]
+        cmd = [".venv/bin/python", "-m", "benchmarks.section_convergence",
+               *(sys.argv[1:] if argv is None else argv)]
         fh.write(f"# command: {' '.join(cmd)}\n")
         fh.write(f"# machine: {platform.node()} {platform.processor() or platform.machine()}, "
                  f"{time.strftime('%Y-%m-%d')}\n")
