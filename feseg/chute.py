@@ -393,12 +393,20 @@ class ChuteModel(SteppedModelMixin):
 
 def newton_options(nu: dict, lu_solver: str) -> dict:
     """PETSc options of every model's Newton solve: newtonls with a backtracking line search,
-    the ``numerics.snes_*`` tolerances, at least one iteration, direct LU."""
-    return {"snes_type": "newtonls", "snes_linesearch_type": "bt",
+    the ``numerics.snes_*`` tolerances, at least one iteration, direct LU; with
+    ``numerics.jacobian_lag`` = k > 1 the Jacobian (and its factorisation) is rebuilt only every
+    k Newton iterations (``snes_lag_jacobian``), and with ``numerics.jacobian_lag_persists``
+    also across solves, i.e. time steps (a chord method on a stale factorisation)."""
+    opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
             "snes_atol": nu["snes_atol"], "snes_rtol": nu["snes_rtol"], "snes_stol": 1e-12,
             "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
             "snes_divergence_tolerance": -1, "ksp_type": "preonly", "pc_type": "lu",
             "pc_factor_mat_solver_type": lu_solver}
+    if nu["jacobian_lag"] > 1:
+        opts["snes_lag_jacobian"] = nu["jacobian_lag"]
+    if nu["jacobian_lag_persists"]:
+        opts["snes_lag_jacobian_persists"] = True
+    return opts
 
 
 def segregation_pressure_floor(cfg: Config) -> float:

@@ -77,6 +77,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "snes_atol": 1.0e-10,
         "snes_rtol": 1.0e-9,
         "snes_max_it": 25,
+        "jacobian_lag": 1,
+        "jacobian_lag_persists": False,
     },
     "output": {
         "every": 10.0,
@@ -379,6 +381,9 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.snes_atol", 0.0)
     _num(merged, "numerics.snes_rtol", 0.0, 1.0)
     _num(merged, "numerics.snes_max_it", 1, 1000, integer=True)
+    _num(merged, "numerics.jacobian_lag", 1, 100, integer=True)
+    if not isinstance(merged["numerics"]["jacobian_lag_persists"], bool):
+        raise ConfigError("numerics.jacobian_lag_persists", "must be true or false")
 
 
 def _validate_output(merged: dict) -> None:

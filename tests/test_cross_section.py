@@ -250,3 +250,20 @@ def test_hand_off_from_the_column_through_a_profile_csv(tmp_path):
         assert first[f"mean_f_{name}"] == pytest.approx(end[f"mean_f_{name}"], abs=1e-3)
         m = [r[f"mean_f_{name}"] for r in out.rows]
         np.testing.assert_allclose(m, m[0], rtol=1e-10)
+
+
+def test_a_lagged_jacobian_gives_the_same_solution():
+    """numerics.jacobian_lag = 3 with jacobian_lag_persists (the Jacobian and its factorisation
+    reused over Newton iterations and time steps) solves the same equations: the stale Jacobian
+    makes some early steps fail and be retried, so the step sequence differs, but the outputs
+    agree to the time-error tolerances (v_rtol = f_atol = 1e-3). On the demo mesh the steps
+    are the same and the diagnostics equal in every printed digit
+    (benchmarks/results/section_lnb_demo.md)."""
+    ref = _short_lnb("lag_ref_")
+    lag = _short_lnb("lag_3_", numerics__jacobian_lag=3, numerics__jacobian_lag_persists=True)
+    assert lag.stats.newton_its > ref.stats.newton_its  # a chord method needs more iterations
+    for a, b in zip(ref.rows, lag.rows, strict=True):
+        for key in ("v_avg", "ycom_light", "amp_light_1"):
+            assert b[key] == pytest.approx(a[key], rel=1e-3, abs=1e-6), (a["t"], key)
+    with pytest.raises(ConfigError, match=r"numerics\.jacobian_lag_persists"):
+        load_config(_case(), ["numerics.jacobian_lag_persists=3"])
