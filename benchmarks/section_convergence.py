@@ -33,7 +33,7 @@ from mpi4py import MPI
 import numpy as np
 
 from feseg.params import load_config
-from feseg.run import SimulationError, simulate
+from feseg.run import Interrupted, SimulationError, simulate
 
 RESULTS = Path(__file__).parent / "results" / "section_convergence.csv"
 MESHES = [(12, 10), (24, 20), (48, 40)]
@@ -64,6 +64,8 @@ def run_one(ny: int, nz: int, stabilisation: str) -> dict:
     try:
         res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False,
                        prefix=f"conv_{stabilisation}_{ny}_")
+    except Interrupted:
+        raise  # Ctrl-C / SIGTERM stops the sweep, not just this run
     except SimulationError as e:
         row.update(status=f"failed: {e}", wall_s=time.perf_counter() - t0)
         return row
