@@ -1,4 +1,6 @@
-"""Tests of feseg.analytic against published/derived numbers (notes/literature.md §2-4).
+"""Tests of feseg.analytic against published and independently derived numbers: steady chute
+flow and start-up of the paper's model (Kumawat, Sahu & Tripathi, arXiv:2407.13412, §3), its exact
+steady segregation state, and Gray & Chugunov (2006, J. Fluid Mech. 569) (see feseg/analytic.py).
 
 Tolerances follow the digits quoted: a number given with k decimals is checked to 0.51 * 10^-k.
 """
@@ -67,7 +69,7 @@ def test_anisotropy_kinds():
     ],
 )
 def test_steady_inertial_number_table(theta_deg, I_a, I_no_a, a, one_minus_atan, phi, mu):
-    """literature.md §2.2 table."""
+    """Uniform steady flow of the paper's model: mu(I) = tan(theta) / (1 - a(I) tan(theta))."""
     theta = theta_deg * DEG
     I_th = analytic.steady_inertial_number(theta, MU_S, MU_M, I0)
     a_I = float(analytic.anisotropy(I_th))
@@ -95,7 +97,8 @@ def test_steady_inertial_number_constant_a_and_errors():
 
 
 def test_basilisk_bagnold_check():
-    """literature.md §2.1: alpha = 0.43 rad, d = 0.04, h = 1, mu = 0.38 + 0.26 I/(I + 0.3)."""
+    """The Basilisk `bagnold_periodic.c` set (Lagree, Staron & Popinet 2011): alpha = 0.43 rad,
+    d = 0.04, h = 1, mu = 0.38 + 0.26 I/(I + 0.3)."""
     I_th = analytic.steady_inertial_number(0.43, 0.38, 0.64, 0.3, "off")
     assert close(0.130039, 6) == I_th
     u_s = analytic.bagnold_velocity(25.0, 25.0, 0.43, 1.0, 1.0, I_th, 0.0)  # h = 25 d, phi = 1
@@ -107,7 +110,7 @@ def test_basilisk_bagnold_check():
     [(25.0, 10.22, 13.65, 7.93), (29.0, 24.36, 33.97, 19.96)],
 )
 def test_bagnold_surface_velocity(theta_deg, u_model, u_bulk, u_no_a):
-    """literature.md §2.2 surface velocities for h = 24 d."""
+    """Bagnold surface velocities of the paper's model for h = 24 d (docs/validation-1d.md)."""
     theta = theta_deg * DEG
     I_th, a, phi = seed_state(theta_deg)
     rho = analytic.RHO_LIGHT
@@ -134,10 +137,11 @@ def test_bagnold_surface_velocity(theta_deg, u_model, u_bulk, u_no_a):
 
 
 def test_plug_acceleration():
-    """literature.md §2.3."""
+    """Start-up plug acceleration g (sin(theta) - mu_s cos(theta) (1 - a(0) tan(theta)))
+    (docs/numerics-1d.md)."""
     assert close(0.1080, 4) == analytic.plug_acceleration(25.0 * DEG, MU_S, 0.35 / 3)
     assert close(0.1845, 4) == analytic.plug_acceleration(29.0 * DEG, MU_S, 0.35 / 3)
-    # Basilisk set: sin(0.43) - 0.38 cos(0.43) = 0.0714638; literature.md prints 0.071461
+    # Basilisk set: sin(0.43) - 0.38 cos(0.43) = 0.0714638
     assert close(0.07146, 5) == analytic.plug_acceleration(0.43, 0.38, 0.0)
 
 
@@ -145,7 +149,8 @@ def test_plug_acceleration():
 # Exact steady segregation (§3)
 # --------------------------------------------------------------------------------------------
 
-# (theta, R): kappa, f(0), y_cm,H/h for c = 2.5, 3.0, 3.7 (literature.md §3)
+# (theta, R): kappa, f(0), y_cm,H/h for c = 2.5, 3.0, 3.7 (the exact zero-flux steady state of the
+# paper's species equation, derived independently of feseg.analytic.steady_segregation)
 SEG_TABLE = {
     (25, 1.5): ((3.11, 2.59, 2.10), (0.900, 0.867, 0.826), (0.316, 0.330, 0.347)),
     (25, 2.0): ((6.23, 5.19, 4.21), (0.975, 0.957, 0.930), (0.277, 0.287, 0.300)),
@@ -176,7 +181,7 @@ def test_steady_segregation_table(key):
 
 
 def test_steady_segregation_profile_and_centre_of_mass():
-    """R = 2, c = 3, 25 deg, fbar = 1/2, phi = 0.5600: the profile of literature.md §3."""
+    """R = 2, c = 3, 25 deg, fbar = 1/2, phi = 0.5600: the exact steady profile, derived by hand."""
     theta = 25.0 * DEG
     y = np.array([0.0, 4.0, 8.0, 12.0, 16.0, 20.0, 22.0])
     f = analytic.steady_segregation_binary(y, H, 0.5, 2.0, 3.0, B, 0.56, theta)
@@ -321,7 +326,7 @@ def test_gray_chugunov_steady():
     ],
 )
 def test_gray_chugunov_transient_table(t, ref):
-    """literature.md §4(b): phi_init = 0.5, S = 1, D = 0.1."""
+    """Gray & Chugunov (2006) Cole-Hopf transient: phi_init = 0.5, S = 1, D = 0.1."""
     phi = analytic.gray_chugunov_transient(Z6, t, 1.0, 0.1)
     np.testing.assert_allclose(phi, ref, atol=1e-5)
 

@@ -46,7 +46,7 @@ def test_steady_state_matches_bagnold(mono, theta_deg):
     np.testing.assert_allclose(prof["I"][inner], I, rtol=2e-3)
     np.testing.assert_allclose(prof["phi"][inner], phi, rtol=1e-4)
     assert np.max(np.abs(prof["v_x"] - v)) / v.max() < 2e-3
-    # literature.md §2.2: surface velocity 10.22 (25 deg), 24.36 (29 deg) for h = 24
+    # Bagnold surface velocity of the paper's model: 10.22 (25 deg), 24.36 (29 deg) for h = 24
     us = {25.0: 10.22, 29.0: 24.36}[theta_deg] * (h / 24.0) ** 1.5
     assert prof["v_x"][-1] == pytest.approx(us, rel=2e-3)
 

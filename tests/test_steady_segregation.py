@@ -1,7 +1,8 @@
 """The exact zero-flux steady state of a binary mixture.
 
 Zero flux, f v_H = D df/dy, with 1/eta = gdot / (mu P_s) and steady mu P = g sin(theta) M,
-M(y) = int_y^h rho_b, gives (literature.md §3, times P / P_s for the segregation pressure floor)
+M(y) = int_y^h rho_b, gives (feseg.analytic.steady_segregation, times P / P_s for the
+segregation pressure floor)
 
     df/dy = -Delta_rho f (1 - f) / (6 c b tan(theta) M) * P / P_s,   P = (1 - a tan) g cos M.
 
@@ -88,7 +89,7 @@ def test_steady_profile_converges_to_exact(steady_runs):
 
 @pytest.mark.mpi
 def test_floor_changes_centre_of_mass_little(steady_runs):
-    """Against the floor-free closed form (literature.md: y_cm,H / h = 0.287 at c = 3).
+    """Against the floor-free closed form (feseg.analytic: y_cm,H / h = 0.287 at c = 3).
 
     The automatic floor shrinks with the top cell, so the error must fall under refinement.
     """
