@@ -39,7 +39,7 @@ import numpy as np
 import ufl
 from dolfinx import fem, mesh
 
-from feseg import kinematics, rheology, segregation
+from feseg import initial, kinematics, rheology, segregation
 from feseg.forms import lithostatic_residual, momentum_residual, species_residual
 from feseg.params import Config
 
@@ -237,6 +237,39 @@ class ChuteModel(SteppedModelMixin):
             petsc_options=newton_options(nu, _direct_solver(comm)))
         self.snes = self.problem.solver
         self._build_diagnostics(dx)
+
+    def set_initial_state(self, cfg: Config) -> float:
+        """Write the initial v, f, sigma into ``w``; returns the initial layer height (a CSV
+        profile whose inventory differs from mixture.composition warns, InventoryWarning)."""
+        W = self.W
+        h = cfg["chute.h_min"]
+        vel_kind = cfg["mixture.initial_velocity"]
+        if vel_kind == "bagnold" and cfg["numerics.layer_height"] == "dilatant":
+            _, phi, _ = initial.steady_state(cfg)
+            h = cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi
+        self.set_height(h)
+        arr = self.w.x.array
+        Vu, mu = W.sub(0).collapse()
+        fu = fem.Function(Vu)
+        if vel_kind == "bagnold":
+            fu.interpolate(lambda x: initial.bagnold_velocity(cfg, x[0], h)[None, :])
+        arr[mu] = fu.x.array
+        comp = np.asarray(cfg["mixture.composition"])
+        if self.comm.rank == 0:
+            initial.check_profile_inventory(cfg)
+        if self.N > 1:
+            Vf, mf = W.sub(1).collapse()
+            ff = fem.Function(Vf)
+            ff.interpolate(lambda x: initial.concentrations(cfg, x[0], h)[:-1])
+            arr[mf] = ff.x.array
+        Vp, mp = W.sub(W.num_sub_spaces - 1).collapse()
+        fp = fem.Function(Vp)
+        rho = 6.0 / math.pi * float(np.dot(comp, self.masses))
+        c = math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho
+        fp.interpolate(lambda x: c * (h - x[0]))
+        arr[mp] = fp.x.array
+        self.w.x.scatter_forward()
+        return h
 
     def _boundary_conditions(self) -> list[fem.DirichletBC]:
         """No slip at the base (v_x = 0) and sigma = 0 at the free surface."""

@@ -266,6 +266,8 @@ class CrossSectionModel(SteppedModelMixin):
                                                 0 * x[0], 0 * x[0]]))
         arr[mu] = fu.x.array
         comp = np.asarray(cfg["mixture.composition"])
+        if self.comm.rank == 0:
+            initial.check_profile_inventory(cfg)
         rho = 6.0 / math.pi * float(np.dot(comp, self.masses))
         a0 = float(rheology.anisotropy(0.0, cfg["rheology.anisotropy"],
                                        cfg["rheology.a_constant"]))
@@ -350,16 +352,20 @@ class CrossSectionModel(SteppedModelMixin):
         cols += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
         return cols + [f"amp_{n}_{m}" for n in names for m in (1, 2)]
 
-    def _integrals(self) -> dict[str, float]:
-        vals = np.array([fem.assemble_scalar(F) for F in self._scalar_forms], dtype=float)
+    def _integrals(self, keys: tuple[str, ...] | None = None) -> dict[str, float]:
+        """The scalar integrals (all, or ``keys``) of ``w_tmp``, summed over ranks."""
+        keys = tuple(self._keys) if keys is None else keys
+        vals = np.array([fem.assemble_scalar(self._scalar_forms[self._keys.index(k)])
+                         for k in keys], dtype=float)
         glob = np.empty_like(vals)
         self.comm.Allreduce(vals, glob, op=MPI.SUM)
-        return dict(zip(self._keys, glob, strict=True))
+        return dict(zip(keys, glob, strict=True))
 
     def mean_packing_fraction(self, state: np.ndarray) -> float:
-        """<phi> = int phi dA / (h W) of a state (collective)."""
+        """<phi> = int phi dA / (h W) of a state (collective; called at every height iterate,
+        so only these two integrals are assembled)."""
         self.w_tmp.x.array[:] = state
-        v = self._integrals()
+        v = self._integrals(("area", "phi"))
         return float(v["phi"] / v["area"])
 
     def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:

@@ -13,12 +13,13 @@ v(y) = (2/3) I_theta sqrt(phi g cos(theta) (1 - a tan(theta))) [h^1.5 - (h - y)^
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from feseg import analytic, rheology
-from feseg.params import INITIAL_KINDS as KINDS  # noqa: F401  (re-exported)
+from feseg.params import INITIAL_KINDS as KINDS
 from feseg.params import Config, ConfigError
 
 
@@ -72,6 +73,24 @@ def profile_inventory(path: str | Path, n_species: int) -> np.ndarray:
     f = np.concatenate([f[:, :1], f], axis=1)  # f(0) = the first row's value
     f = f / f.sum(axis=0)
     return np.trapezoid(f, s, axis=1)
+
+
+class InventoryWarning(UserWarning):
+    """A CSV initial profile whose inventory differs from ``mixture.composition``."""
+
+
+def check_profile_inventory(cfg: Config) -> None:
+    """Warn (InventoryWarning) if a CSV initial profile's depth-mean inventory differs from
+    ``mixture.composition`` by more than 1e-3; the profile's is the one used."""
+    if cfg["mixture.initial"] in KINDS:
+        return
+    comp = np.asarray(cfg["mixture.composition"])
+    inv = profile_inventory(cfg["mixture.initial"], cfg.n_species)
+    if np.abs(inv - comp).max() > 1e-3:
+        warnings.warn(
+            f"mixture.initial: the profile's inventory {np.round(inv, 4).tolist()} differs "
+            f"from mixture.composition {np.round(comp, 4).tolist()}; the profile's is used",
+            InventoryWarning, stacklevel=3)
 
 
 def concentrations(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:

@@ -23,18 +23,15 @@ import signal
 import sys
 import threading
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from mpi4py import MPI
 
-import numpy as np
-from dolfinx import fem
-
 import feseg
-from feseg import checkpoint, initial
+from feseg import checkpoint
 from feseg.chute import ChuteModel, reason_name
+from feseg.initial import InventoryWarning
 from feseg.parallel import OutputError, SimulationError, on_root
 from feseg.params import Config, ConfigError
 from feseg.recorder import Recorder, RunStats, UnstableStratificationWarning
@@ -42,14 +39,10 @@ from feseg.stepper import Attempt, History, State, Stepper
 
 log = logging.getLogger("feseg")
 
-__all__ = ["Interrupted", "OutputError", "Result", "RunStats", "SimulationError",
-           "UnstableStratificationWarning", "simulate"]
+__all__ = ["Interrupted", "InventoryWarning", "OutputError", "Result", "RunStats",
+           "SimulationError", "UnstableStratificationWarning", "simulate"]
 
 _on_root = on_root  # the collective rank-0 error path (kept under its old name)
-
-
-class InventoryWarning(UserWarning):
-    """A CSV initial profile whose inventory differs from ``mixture.composition``."""
 
 
 class Interrupted(SimulationError):
@@ -74,44 +67,6 @@ def model_for(cfg: Config) -> type:
 
         return CrossSectionModel
     return ChuteModel
-
-
-def set_initial_state(model: ChuteModel, cfg: Config) -> float:
-    """Write the initial v, f, P into ``model.w``; returns the initial layer height."""
-    W = model.W
-    h = cfg["chute.h_min"]
-    vel_kind = cfg["mixture.initial_velocity"]
-    if vel_kind == "bagnold" and cfg["numerics.layer_height"] == "dilatant":
-        _, phi, _ = initial.steady_state(cfg)
-        h = cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi
-    model.set_height(h)
-    arr = model.w.x.array
-    Vu, mu = W.sub(0).collapse()
-    fu = fem.Function(Vu)
-    if vel_kind == "bagnold":
-        fu.interpolate(lambda x: initial.bagnold_velocity(cfg, x[0], h)[None, :])
-    arr[mu] = fu.x.array
-    comp = np.asarray(cfg["mixture.composition"])
-    if cfg["mixture.initial"] not in initial.KINDS and model.comm.rank == 0:
-        inv = initial.profile_inventory(cfg["mixture.initial"], model.N)
-        if np.abs(inv - comp).max() > 1e-3:
-            warnings.warn(
-                f"mixture.initial: the profile's inventory {np.round(inv, 4).tolist()} differs "
-                f"from mixture.composition {np.round(comp, 4).tolist()}; the profile's is used",
-                InventoryWarning, stacklevel=2)
-    if model.N > 1:
-        Vf, mf = W.sub(1).collapse()
-        ff = fem.Function(Vf)
-        ff.interpolate(lambda x: initial.concentrations(cfg, x[0], h)[:-1])
-        arr[mf] = ff.x.array
-    Vp, mp = W.sub(W.num_sub_spaces - 1).collapse()
-    fp = fem.Function(Vp)
-    rho = 6.0 / math.pi * float(np.dot(comp, model.masses))
-    c = math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho
-    fp.interpolate(lambda x: c * (h - x[0]))
-    arr[mp] = fp.x.array
-    model.w.x.scatter_forward()
-    return h
 
 
 class _Progress:
@@ -213,8 +168,7 @@ def simulate(
     stats.setup_s = time.perf_counter() - tic0
     outdir = _prepare_outdir(outdir, comm)
     stepper = Stepper(model, nu, reason_name)
-    h0 = (model.set_initial_state(cfg) if hasattr(model, "set_initial_state")
-          else set_initial_state(model, cfg))
+    h0 = model.set_initial_state(cfg)
     ck_path = outdir / "checkpoint.h5" if outdir is not None else None
     t_start, dt, resume_t, avg_acc = nu["t_start"], nu["dt"], None, {}
     last_dt = dt
