@@ -32,6 +32,7 @@ The layer height h(t) = h_min phi_max / <phi> is applied by rescaling the mesh i
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -41,22 +42,9 @@ import numpy as np
 import ufl
 from dolfinx import fem, mesh
 
-from feseg import initial, kinematics, rheology, segregation
-from feseg.chute import (
-    SteppedModelMixin,
-    friction,
-    model_constants,
-    newton_options,
-    reason_name,
-)
-from feseg.forms import (
-    cauchy_stress,
-    continuity_residual,
-    convective_acceleration,
-    momentum_residual,
-    species_residual,
-    supg_residual,
-)
+from feseg import initial, rheology
+from feseg.chute import SteppedModelMixin, newton_options, reason_name
+from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
 from feseg.params import Config
 from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem, lu_options
 
@@ -93,9 +81,11 @@ class CrossSectionModel(SteppedModelMixin):
     captures_overturning = True
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
-                 prefix: str = "feseg_section_", source=None):
+                 prefix: str = "feseg_section_", source=None,
+                 physics: Callable[..., Mixture] = GranularMixture):
         """``source(model, tests) -> ufl.Form`` is added to the residual (manufactured
-        solutions); None for the physical model."""
+        solutions); None for the physical model. ``physics(msh, cfg, mesh_axes)`` builds the
+        closures (:mod:`feseg.mixture_flow`): the granular mixture of the paper by default."""
         self.cfg, self.comm, self.prefix = cfg, comm, prefix
         self.N = cfg.n_species
         self.masses = [float(m) for m in cfg.masses]
@@ -115,12 +105,14 @@ class CrossSectionModel(SteppedModelMixin):
         self.W = fem.functionspace(self.msh, basix.ufl.mixed_element(elems))
         self.w = fem.Function(self.W, name="state")
         self.w_n, self.w_nm1, self.w_tmp = (fem.Function(self.W) for _ in range(3))
-        self.one = fem.Constant(self.msh, PETSc.ScalarType(1.0))
+        self.physics = physics(self.msh, cfg, MESH_AXES)
+        self.one = self.physics.one
         self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
         self.idx_u = np.asarray(self.W.sub(0).collapse()[1]).ravel()
         self.idx_p = np.asarray(self.W.sub(1).collapse()[1]).ravel()
         self.idx_f = np.asarray(self.W.sub(2).collapse()[1]).ravel() if self.N > 1 else None
-        self.par, self.mass_c, self.I_window = model_constants(self.msh, cfg)
+        self.par, self.mass_c = self.physics.par, self.physics.mass_c
+        self.I_window = self.physics.I_window
         self.tan = math.tan(cfg.theta)
         fdim = self.msh.topology.dim - 1
         top = mesh.locate_entities_boundary(self.msh, fdim,
@@ -146,63 +138,27 @@ class CrossSectionModel(SteppedModelMixin):
     def closures_of(self, u: object, p: object, fu: list) -> dict:
         """The closures of given fields u (3-vector), p and f_1..f_{N-1} (UFL expressions of
         the state, or of SpatialCoordinate for a manufactured solution)."""
-        k = self.par
-        f = [*fu, 1.0 - sum(fu)] if self.N > 1 else [self.one]
-        L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
-        D = kinematics.strain_rate(L)
-        gdot = kinematics.shear_rate(D, k["shear_rate_eps"])
-        rho_mix = segregation.mixture_density(f, self.mass_c)
-        P = rheology.smooth_max(p, k["pressure_min"])
-        I = rheology.inertial_number(gdot, P, rho_mix)
-        mu = friction(I, k, self.cfg)
-        phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
-        a = rheology.anisotropy(I, self.cfg["rheology.anisotropy"], k["a_constant"])
-        beta = a * k["tan"] / (1.0 - a * k["tan"])
-        tau = 2.0 * mu * P / gdot * D
-        e_y = ufl.as_vector([0.0, 1.0, 0.0])
-        sigma = cauchy_stress(p, tau, beta, e_y)
-        inv_eta = segregation.inverse_viscosity(gdot, mu, P, k["pressure_floor"])
-        Dif = segregation.diffusivity(gdot, k["b"])
-        n_plane = ufl.as_vector([1.0, 0.0])  # e_y in the mesh axes (y, z)
-        fluxes, speeds = [], []
-        for i in range(self.N - 1):
-            seg = segregation.segregation_flux(i, f, self.mass_c, inv_eta, k["cos"], k["c"])
-            fluxes.append(segregation.species_flux(seg, Dif, n_plane, ufl.grad(f[i])))
-            speeds.append(segregation.segregation_velocity(i, f, self.mass_c, inv_eta,
-                                                           k["cos"], k["c"]))
-        return {"u": u, "p": p, "f": f, "L": L, "gdot": gdot, "I": I, "mu": mu, "phi": phi,
-                "rho_mix": rho_mix, "rho_b": phi * rho_mix, "tau": tau, "sigma": sigma,
-                "fluxes": fluxes, "speeds": speeds, "D": Dif,
-                "u_plane": ufl.as_vector([u[1], u[2]])}
+        return self.physics.closures(mesh_jet(u, p, fu))
 
     def _residual(self) -> ufl.Form:
-        """Momentum + continuity + species residual of the BDF-q step."""
+        """Momentum + continuity + species residual of the BDF-q step
+        (:meth:`feseg.mixture_flow.Mixture.residual`)."""
         cl = self.closures(self.w)
         parts_n, parts_nm1 = ufl.split(self.w_n), ufl.split(self.w_nm1)
         a0, a1, a2 = self.alpha
-        tests = ufl.TestFunctions(self.W)
-        w_u, q = tests[0], tests[1]
-        g = ufl.as_vector([self.par["sin"], -self.par["cos"], 0.0])
+        w_u, q, *rest = ufl.TestFunctions(self.W)
+        w_f = [rest[0][i] for i in range(self.N - 1)] if self.N > 1 else []
+        tests = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
         u_t = a0 * cl["u"] + a1 * parts_n[0] + a2 * parts_nm1[0]
-        acc = u_t + convective_acceleration(cl["L"], cl["u"])
-        grad_w = kinematics.velocity_gradient(w_u, MESH_AXES, VELOCITY_AXES)
-        F = momentum_residual(cl["rho_b"], acc, g, w_u, cl["sigma"], grad_w, self.dx)
-        F += continuity_residual(cl["L"], q, self.dx)
-        if self.N > 1:
-            w_f = tests[2]
-            for i in range(self.N - 1):
-                f_t = a0 * cl["f"][i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
-                F += species_residual(f_t, cl["f"][i], w_f[i], cl["fluxes"][i], cl["u_plane"],
-                                      self.dx)
-                if self.stabilised:
-                    a_i = cl["u_plane"] + cl["speeds"][i] * ufl.as_vector([1.0, 0.0])
-                    total = cl["u_plane"] * cl["f"][i] + cl["fluxes"][i]
-                    h = ufl.CellDiameter(self.msh) / self.k
-                    F += supg_residual(f_t, total, a_i, cl["D"], w_f[i], 2.0 * a0, h, self.dx)
-        return F
+        f_t = [a0 * cl["f"][i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
+               for i in range(self.N - 1)]
+        h = ufl.CellDiameter(self.msh) / self.k
+        rate = 2.0 * a0 if self.stabilised else None
+        return self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
 
     def _boundary_conditions(self, top: np.ndarray) -> list[fem.DirichletBC]:
-        """No slip at the base, u_y = 0 on the lid, u_z = 0 on free-slip side walls."""
+        """No slip at the base, u_y = 0 on the lid (u = 0 for a no-slip lid), u_z = 0 on
+        free-slip side walls."""
         fdim = self.msh.topology.dim - 1
         base = mesh.locate_entities_boundary(self.msh, fdim, lambda x: np.isclose(x[0], 0.0))
         Vu = self.W.sub(0)
@@ -216,7 +172,11 @@ class CrossSectionModel(SteppedModelMixin):
             dofs = fem.locate_dofs_topological((sub, Vc), fdim, facets)
             return fem.dirichletbc(fem.Function(Vc), dofs, sub)
 
-        bcs.append(component(1, top))
+        if self.physics.top == "no-slip":
+            bcs.append(fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological(
+                (Vu, V0), fdim, top), Vu))
+        else:
+            bcs.append(component(1, top))
         if self.cfg["domain.sides"] == "free-slip":
             sides = mesh.locate_entities_boundary(
                 self.msh, fdim, lambda x: np.isclose(x[1], 0.0) | np.isclose(x[1], self.width))
@@ -295,7 +255,7 @@ class CrossSectionModel(SteppedModelMixin):
         y, z = ufl.SpatialCoordinate(self.msh)
         up2 = cl["u"][1] ** 2 + cl["u"][2] ** 2
         forms = {"area": 1.0 * dx, "ux": cl["u"][0] * dx, "phi": cl["phi"] * dx,
-                 "illposed": self.illposed_indicator(cl["I"]) * dx,
+                 "illposed": self.physics.illposed_indicator(cl) * dx,
                  "ke": 0.5 * cl["rho_b"] * up2 * dx, "up2": up2 * dx,
                  "ux_top": cl["u"][0] * self.ds_top}
         for name, fi in zip(self.cfg.names, cl["f"], strict=True):

@@ -34,10 +34,13 @@ def momentum_residual(
     return ufl.inner(rho_b * (u_t - gravity), w) * dx + ufl.inner(tau, grad_w) * dx
 
 
-def species_residual(f_t: Any, f: Any, w: Any, flux: Any, u_plane: Any | None, dx: Any) -> Any:
-    """R_f(w) = int f_t w dx - int (u f + J) . grad(w) dx  (zero total flux on the boundary)."""
+def species_residual(f_t: Any, f: Any, w: Any, flux: Any, u_plane: Any | None, dx: Any,
+                     grad_w: Any = None) -> Any:
+    """R_f(w) = int f_t w dx - int (u f + J) . grad(w) dx  (zero total flux on the boundary);
+    ``grad_w`` replaces ``ufl.grad(w)`` (Fourier jets)."""
     total = flux if u_plane is None else flux + u_plane * f
-    return f_t * w * dx - ufl.inner(total, ufl.grad(w)) * dx
+    grad_w = ufl.grad(w) if grad_w is None else grad_w
+    return f_t * w * dx - ufl.inner(total, grad_w) * dx
 
 
 def lithostatic_residual(sigma: Any, q: Any, weight: Any, normal_up: Any, dx: Any) -> Any:

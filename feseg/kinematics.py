@@ -17,10 +17,13 @@ AXES = ("x", "y", "z")
 
 
 def velocity_gradient(
-    u: Any, mesh_axes: Sequence[str], velocity_axes: Sequence[str]
+    u: Any, mesh_axes: Sequence[str], velocity_axes: Sequence[str], grad: Any = None
 ) -> Any:
-    """L_ab = du_a/dx_b as a 3x3 tensor; derivatives along axes not in the mesh vanish."""
-    g = ufl.grad(u)  # shape (n_velocity, n_mesh)
+    """L_ab = du_a/dx_b as a 3x3 tensor; derivatives along axes not in the mesh vanish.
+
+    ``grad`` (shape (n_velocity, n_mesh)) replaces ``ufl.grad(u)``: the derivatives of a
+    Fourier jet (:mod:`feseg.linear_stability`)."""
+    g = ufl.grad(u) if grad is None else grad  # shape (n_velocity, n_mesh)
     rows = []
     for a in AXES:
         row = []
