@@ -190,20 +190,37 @@ class GranularMixture(Mixture):
 class NewtonianMixture(Mixture):
     """A viscous mixture of N fluids: eta = sum_i eta_i f_i (arithmetic mean), rho = rho_mix,
     phi = 1, tau = 2 eta D, sigma = -p I + tau; species advected by the mixture only (no
-    segregation, no diffusion). With the lid no-slip (``top = "no-slip"``) and free-slip walls
-    this is the set-up of van Keken et al. (1997) and of the Rayleigh-Taylor growth rates.
+    segregation, no diffusion). Gravity is a given vector, by default g = (0, -1, 0): vertical,
+    along -e_y (the Rayleigh-Taylor set-ups have no chute slope). With the lid no-slip
+    (``top = "no-slip"``) and free-slip walls this is the set-up of van Keken et al. (1997) and
+    of the Rayleigh-Taylor growth rates:
+
+        rho_mix (u_t + L u - g) = div(-p I + 2 eta(f) D),   div u = 0,   f_t + u . grad f = 0.
     """
 
     top = "no-slip"
 
     def __init__(self, msh: mesh.Mesh, cfg: Config, mesh_axes: Sequence[str],
-                 viscosities: Sequence[float] = (1.0,)):
-        """``viscosities``: eta_i per species (one value: all equal)."""
+                 viscosities: Sequence[float] = (1.0,),
+                 gravity: Sequence[float] = (0.0, -1.0, 0.0)):
+        """``viscosities``: eta_i per species (one value: all equal). ``gravity``: the vector g
+        in the velocity axes (x, y, z), in units of the g of feseg's scales (so its magnitude
+        scales the body force against the inertia rho u_t: a large |g| with eta_i scaled by
+        the same factor keeps the time scale eta / (delta rho |g| h) and makes the flow
+        Stokes-like)."""
         super().__init__(msh, cfg, mesh_axes)
         eta = list(viscosities) * (self.N if len(viscosities) == 1 else 1)
         if len(eta) != self.N or min(eta) <= 0:
             raise ValueError(f"viscosities must be {self.N} positive values (got {viscosities})")
+        g = [float(c) for c in gravity]
+        if len(g) != 3:
+            raise ValueError(f"gravity must be a 3-vector (x, y, z) (got {gravity})")
         self.eta = [fem.Constant(msh, PETSc.ScalarType(e)) for e in eta]
+        self.g = [fem.Constant(msh, PETSc.ScalarType(c)) for c in g]
+
+    def gravity(self) -> Any:
+        """The constant vector g of the constructor (default (0, -1, 0))."""
+        return ufl.as_vector(self.g)
 
     def constitutive(self, cl: dict) -> dict:
         """tau = 2 eta(f) D, sigma = -p I + tau, phi = 1."""

@@ -1,0 +1,122 @@
+"""Linear stability of z-invariant states (:mod:`feseg.linear_stability`) against exact growth
+rates, a dense eigen-solve, and the granular light- and heavy-near-base columns.
+
+Exact cases (Newtonian mixtures through the same closures and weak form):
+
+* Ramberg (1968): two-layer Stokes Rayleigh-Taylor between no-slip walls; the van Keken et al.
+  (1997) box, h_1 = 0.8 over h_2 = 0.2, lambda = 2 x 0.9142: gamma = 0.010940 (case 1a, equal
+  viscosities) and 0.047055 (1b, eta_bottom / eta_top = 0.1), in units Delta rho g h / eta_top.
+* Chandrasekhar (1961, ch. X): inertial viscous RT between no-slip walls a distance 1 apart,
+  rho = 1 below 3, g = 1, equal mu; the dispersion relation's root at mu = 0.01, k = pi is
+  n = 1.024601 and at mu = 0.1, k = 2 pi n = 0.603311.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+from dolfinx import mesh
+
+from feseg.linear_stability import FourierStability
+from feseg.mixture_flow import NewtonianMixture
+from feseg.params import load_config
+from feseg.rt_theory import ramberg_growth_rate
+from feseg.stability_scan import refine_maximum, rightmost, scan
+
+RHO = 6.0 / math.pi  # feseg's density of a species of mass ratio 1 (d = 1)
+
+
+def two_fluids(n: int, interface: float, ratio: float, viscosities: list[float],
+               tag: str) -> FourierStability:
+    """Light fluid (mass 1) below ``interface``, heavy (mass ``ratio``) above, on n cells of
+    [0, 1]; the base at rest with the interface on a node."""
+    cfg = load_config({"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, ratio],
+                                   "composition": [interface, 1.0 - interface]},
+                       "chute": {"h_min": 1.0}})
+    msh = mesh.create_interval(MPI.COMM_SELF, n, [0.0, 1.0])
+    phys = lambda m, c, ax: NewtonianMixture(m, c, ax, viscosities=viscosities)
+    st = FourierStability(cfg, msh, physics=phys, prefix=f"lsa_{tag}{n}_")
+    st.set_base(lambda x: 0 * x[0], lambda x: 0 * x[0],
+                lambda x: (x[0] < interface) + 0.5 * np.isclose(x[0], interface))
+    return st
+
+
+def test_ramberg_van_keken_1a_and_1b():
+    """Stokes limit: eta = 1 and Delta rho = 0.01 rho make the inertia rho gamma L^2 / eta
+    ~ 4e-4. Measured: 1a -1.7e-5 relative on 100 cells; 1b -1.42e-3, -4.3e-4 on 100, 200
+    (the viscosity jump, averaged over the interface cells, converges at first order or better).
+    """
+    lam = 2 * 0.9142
+    drho = RHO * 0.01
+    st = two_fluids(100, 0.2, 1.01, [1.0], "r1a")
+    g1a = st.growth_rates(lam, target=0.05 * drho)[0].sigma.real / drho
+    exact = ramberg_growth_rate(0.8, 0.2, lam, 1.0, 1.0, 1.0)
+    assert exact == pytest.approx(0.010940, abs=5e-7)
+    assert abs(g1a / exact - 1) < 1e-4, g1a
+    errs = []
+    for n in (100, 200):
+        st = two_fluids(n, 0.2, 1.01, [0.1, 1.0], "r1b")
+        g = st.growth_rates(lam, target=0.2 * drho)[0].sigma.real / drho
+        errs.append(abs(g / ramberg_growth_rate(0.8, 0.2, lam, 1.0, 0.1, 1.0) - 1))
+    assert errs[1] < 1e-3 and errs[0] / errs[1] > 1.9, errs
+
+
+@pytest.mark.parametrize("mu, k, exact", [(0.01, math.pi, 1.024601),
+                                          (0.1, 2 * math.pi, 0.603311)])
+def test_chandrasekhar_inertial_viscous_rt_between_walls(mu, k, exact):
+    """rho = 1 below 3 (times RHO, and mu times RHO: the same nu), walls at 0 and 1, the
+    interface at 0.5. Measured at mu = 0.01, k = pi on 64 / 128 cells: -1.2e-4 / -1.6e-5."""
+    st = two_fluids(128, 0.5, 3.0, [mu * RHO], f"ch{int(1 / mu)}_")
+    modes = st.growth_rates(2 * math.pi / k, target=3.0)
+    # the cos/sin pair: the eigenvalue is double, and real
+    assert modes[0].sigma.real == pytest.approx(modes[1].sigma.real, rel=1e-8)
+    assert abs(modes[0].sigma.imag) < 1e-8
+    assert abs(modes[0].sigma.real / exact - 1) < 1e-4, modes[0].sigma
+
+
+def _granular(initial: str):
+    return load_config({"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                                    "composition": [0.5, 0.5], "initial": initial},
+                        "numerics": {"cells": 24}, "output": {"progress_every_s": 0.0}})
+
+
+def test_rightmost_eigenvalue_matches_a_dense_solve():
+    """The shift-and-invert search returns the eigenvalue of largest real part of the full
+    (dense, scipy) generalised problem -A x = sigma M x of the granular LNB column at t = 100."""
+    from scipy.linalg import eig
+
+    res = scan(_granular("light-near-base"), [100.0], [20.0], progress=False)
+    sig = res.sigma[0, 0]
+    st = res.stability
+    st.assemble(20.0)
+    A, M = (m.copy().convert("dense").getDenseArray() for m in (st.A, st.M))
+    w = eig(-A, M, right=False)
+    w = w[np.isfinite(w) & (np.abs(w) < 1e3)]  # the singular M's infinite eigenvalues
+    assert sig > 0
+    assert np.max(w.real) == pytest.approx(sig, rel=1e-7)
+    assert rightmost(st, 20.0, guess=1.0).real == pytest.approx(sig, rel=1e-8)
+
+
+def test_light_near_base_is_unstable_and_heavy_near_base_stable():
+    """Heavy over light grows at every wavelength 10-80 d once the flow is established, with a
+    maximum inside the scan; heavy below light decays at every wavelength (the cross-section runs
+    of tests/test_cross_section.py show the same growth and decay)."""
+    lams = np.geomspace(10.0, 80.0, 7)
+    lnb = scan(_granular("light-near-base"), [100.0], lams, progress=False)
+    hnb = scan(_granular("heavy-near-base"), [100.0], lams, progress=False)
+    assert np.all(lnb.sigma[0] > 0), lnb.sigma
+    assert np.all(hnb.sigma[0] < 0), hnb.sigma
+    lm, sm = lnb.lam_max[0], lnb.sigma_max[0]
+    assert lams[0] < lm < lams[-1] and sm >= lnb.sigma[0].max()
+
+
+def test_refine_maximum_of_a_parabola_in_log_wavelength():
+    """A parabola in ln(lambda) is recovered exactly from a coarse grid."""
+    lams = np.geomspace(5, 100, 9)
+    sig = 0.04 - 0.01 * (np.log(lams) - np.log(37.0)) ** 2
+    lm, sm = refine_maximum(lams, sig)
+    assert lm == pytest.approx(37.0, rel=1e-10) and sm == pytest.approx(0.04, rel=1e-12)
