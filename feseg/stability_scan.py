@@ -55,21 +55,16 @@ def set_base_from_column(stab: FourierStability, model) -> None:
     stab.set_base(parts[0][0], cl.P, f)
 
 
-def rightmost(stab: FourierStability, wavelength: float, guess: float, nev: int = 6,
-              passes: int = 4) -> complex:
-    """The eigenvalue with the largest real part, by shift-and-invert about targets placed just
-    right of the current estimate until it no longer moves (every eigenvalue nearer to a target
-    right of the spectrum than the rightmost one lies further right, so a target right of the
-    answer finds it)."""
-    target = guess
-    best = None
-    for _ in range(passes):
-        sig = stab.growth_rates(wavelength, target=target, nev=nev)[0].sigma
-        if best is not None and abs(sig - best) <= 1e-8 * max(abs(sig), 1e-12):
-            return sig
-        best = sig
-        target = sig.real + max(0.3 * abs(sig.real), 1e-4)
-    return best
+def rightmost(stab: FourierStability, wavelength: float, target: float, nev: int = 8) -> complex:
+    """The eigenvalue with the largest real part. Shift-and-invert finds the eigenvalues nearest
+    a target; for a target right of the whole spectrum (``target``, an upper bound of the growth
+    rates, e.g. the shear rate) the nearest is the rightmost (every eigenvalue nearer to it lies
+    further right, for a rightmost eigenvalue on or near the real axis). A second pass about a
+    target just right of that answer polishes it (the first pass sees a weak separation)."""
+    sig = stab.growth_rates(wavelength, target=target, nev=nev)[0].sigma
+    polish = sig.real + max(0.3 * abs(sig.real), 1e-3 * abs(target))
+    best = stab.growth_rates(wavelength, target=polish, nev=4)[0].sigma
+    return best if best.real >= sig.real - 1e-9 * abs(target) else sig
 
 
 def refine_maximum(lams: np.ndarray, sig: np.ndarray) -> tuple[float, float]:
@@ -109,11 +104,9 @@ def scan(cfg: Config, times: Sequence[float], wavelengths: Sequence[float],
             stab = FourierStability(column_config(cfg, t), model.msh, model.k)
         set_base_from_column(stab, model)
         res.heights.append(model.h)
-        guess = target
         for j, lam in enumerate(lams):
-            sig = rightmost(stab, lam, guess)
+            sig = rightmost(stab, lam, target)
             res.sigma[it, j], res.sigma_imag[it, j] = sig.real, sig.imag
-            guess = sig.real + max(0.3 * abs(sig.real), 1e-4)
         res.stability = stab
         lm, sm = refine_maximum(lams, res.sigma[it])
         res.lam_max.append(lm)
@@ -170,5 +163,129 @@ def parse_wavelengths(text: str) -> np.ndarray:
     return np.array([float(v) for v in text.split(",")])
 
 
-__all__ = ["Scan", "column_config", "parse_wavelengths", "refine_maximum", "rightmost", "scan",
-           "set_base_from_column", "write"]
+# ---------------------------------------------------------------------- along the evolution
+@dataclass
+class ColumnState:
+    """One accepted state of the column run: time, dof array and layer height."""
+
+    t: float
+    x: np.ndarray
+    h: float
+
+
+@dataclass
+class Evolution:
+    """sigma(lambda) along the base's own evolution: ``sigma[i, j]`` at ``times[i]``,
+    ``wavelengths[j]``, each eigen-solve on the column state of that time (frozen there)."""
+
+    times: np.ndarray
+    heights: np.ndarray
+    wavelengths: np.ndarray
+    sigma: np.ndarray  # (n_times, n_wavelengths), real part of the rightmost eigenvalue
+    sigma_imag: np.ndarray
+
+    def integral(self, j: int, t1: float, t2: float) -> float:
+        """G = int_{t1}^{t2} sigma_j(t) dt by the trapezoid rule on ``times`` (t1, t2
+        interpolated linearly), so that the linear amplitude grows by exp(G) over [t1, t2]."""
+        return float(np.interp(t2, self.times, cumulative_growth(self.times, self.sigma[:, j]))
+                     - np.interp(t1, self.times,
+                                 cumulative_growth(self.times, self.sigma[:, j])))
+
+    def mean(self, j: int, t1: float, t2: float) -> float:
+        """<sigma_j> = G / (t2 - t1): the constant rate with the same growth over [t1, t2]."""
+        return self.integral(j, t1, t2) / (t2 - t1)
+
+
+def cumulative_growth(times: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """G(t_i) = int_{t_0}^{t_i} sigma dt (trapezoid), G(t_0) = 0: ln A(t)/A(t_0) of a mode
+    that follows the frozen-time growth rate adiabatically."""
+    t, s = np.asarray(times, dtype=float), np.asarray(sigma, dtype=float)
+    return np.concatenate([[0.0], np.cumsum(0.5 * (s[1:] + s[:-1]) * np.diff(t))])
+
+
+def column_evolution(cfg: Config, t_end: float, dt_max: float | None = None,
+                     prefix: str = "feseg_stability_evol_") -> tuple[object, list[ColumnState]]:
+    """Run the column of ``cfg`` (serially) from t_start to ``t_end`` with steps capped at
+    ``dt_max`` (None: the config's), and keep every accepted state (the initial one first).
+
+    Returns (model, states); the model's mesh is the one the states live on (its height is
+    that of the last state)."""
+    from feseg.chute import ChuteModel
+    from feseg.run import simulate
+
+    states: list[ColumnState] = []
+
+    class _Recording(ChuteModel):
+        """The column, keeping its initial state."""
+
+        def set_initial_state(self, c: Config) -> float:
+            """As :meth:`ChuteModel.set_initial_state`, and store (t_start, x_0, h_0)."""
+            h = super().set_initial_state(c)
+            states.append(ColumnState(c["numerics.t_start"], self.w.x.array.copy(), h))
+            return h
+
+    def keep(t_n: float, dt: float, a) -> None:
+        """on_attempt: store each accepted state."""
+        if a.why is None and a.state is not None:
+            states.append(ColumnState(a.state.t, a.state.x.copy(), a.state.h))
+
+    ccfg = column_config(cfg, t_end)
+    if dt_max is not None:
+        ccfg = load_config(dict(ccfg.sections), {"numerics.dt_max": float(dt_max)})
+    run = simulate(ccfg, None, comm=MPI.COMM_SELF, progress=False, prefix=prefix,
+                   model_class=_Recording, on_attempt=keep)
+    return run.model, states
+
+
+def state_at(states: Sequence[ColumnState], t: float) -> tuple[np.ndarray, float]:
+    """(x, h) at time t on the integrator's polynomial: for t in [t_i, t_{i+1}] the quadratic
+    x(t) = sum_j l_j(t) x_j through t_{i+1}, t_i, t_{i-1} (linear on the first step), the
+    interpolant the recorder uses for the outputs."""
+    from feseg.timestepping import lagrange_weights
+
+    ts = np.array([s.t for s in states])
+    if t <= ts[0] + 1e-12:
+        return states[0].x.copy(), states[0].h
+    if t > ts[-1] + 1e-9:
+        raise ValueError(f"t = {t} is after the last state ({ts[-1]})")
+    i = min(int(np.searchsorted(ts, t, side="left")), len(ts) - 1)  # ts[i-1] < t <= ts[i]
+    nodes = [states[j] for j in range(i, max(i - 3, -1), -1)]
+    w = lagrange_weights([s.t for s in nodes], t)
+    x = sum(wj * s.x for wj, s in zip(w, nodes, strict=True))
+    h = float(sum(wj * s.h for wj, s in zip(w, nodes, strict=True)))
+    return x, h
+
+
+def sigma_along(cfg: Config, times: Sequence[float], wavelengths: Sequence[float],
+                dt_max: float | None = None, target: float = 0.5,
+                prefix: str = "feseg_stability_evol_") -> Evolution:
+    """sigma_j(t_i): the rightmost eigenvalue of the frozen-time problem
+    -A(w0(t_i)) x = sigma M(w0(t_i)) x at each wavelength, with w0(t_i) the column state of
+    ``cfg`` at t_i along ONE column run (steps capped at ``dt_max``; states between steps on the
+    integrator's polynomial). One :class:`FourierStability` is built and re-based at every time;
+    each search starts from the previous time's eigenvalue at that wavelength."""
+    times = np.asarray(sorted(float(t) for t in times))
+    lams = np.asarray(wavelengths, dtype=float)
+    model, states = column_evolution(cfg, float(times[-1]), dt_max, prefix=prefix)
+    stab = FourierStability(column_config(cfg, float(times[-1])), model.msh, model.k,
+                            prefix=prefix + "lsa_")
+    sig = np.empty((times.size, lams.size))
+    sig_i = np.empty_like(sig)
+    heights = np.empty(times.size)
+    guess = np.full(lams.size, float(target))
+    for i, t in enumerate(times):
+        x, h = state_at(states, float(t))
+        model.set_height(h)
+        model.w.x.array[:] = x
+        set_base_from_column(stab, model)
+        heights[i] = h
+        for j, lam in enumerate(lams):
+            s = rightmost(stab, float(lam), float(guess[j]))
+            sig[i, j], sig_i[i, j] = s.real, s.imag
+            guess[j] = s.real + max(0.3 * abs(s.real), 1e-4)
+    return Evolution(times, heights, lams, sig, sig_i)
+
+
+__all__ = ["ColumnState", "Evolution", "Scan", "column_config", "column_evolution",
+           "cumulative_growth", "parse_wavelengths", "refine_maximum", "rightmost", "scan",
+           "set_base_from_column", "sigma_along", "state_at", "write"]

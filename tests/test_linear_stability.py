@@ -25,7 +25,7 @@ from feseg.linear_stability import FourierStability
 from feseg.mixture_flow import NewtonianMixture
 from feseg.params import load_config
 from feseg.rt_theory import ramberg_growth_rate
-from feseg.stability_scan import refine_maximum, rightmost, scan
+from feseg.stability_scan import refine_maximum, scan
 
 RHO = 6.0 / math.pi  # feseg's density of a species of mass ratio 1 (d = 1)
 
@@ -86,19 +86,21 @@ def _granular(initial: str):
 
 def test_rightmost_eigenvalue_matches_a_dense_solve():
     """The shift-and-invert search returns the eigenvalue of largest real part of the full
-    (dense, scipy) generalised problem -A x = sigma M x of the granular LNB column at t = 100."""
+    (dense, scipy) generalised problem -A x = sigma M x of the granular LNB column at t = 100,
+    at wavelengths below, near and above the most unstable one (a search that followed the
+    previous wavelength's answer once returned a slower mode here)."""
     from scipy.linalg import eig
 
-    res = scan(_granular("light-near-base"), [100.0], [20.0], progress=False)
-    sig = res.sigma[0, 0]
+    lams = [10.0, 20.0, 40.0, 80.0]
+    res = scan(_granular("light-near-base"), [100.0], lams, progress=False)
     st = res.stability
-    st.assemble(20.0)
-    A, M = (m.copy().convert("dense").getDenseArray() for m in (st.A, st.M))
-    w = eig(-A, M, right=False)
-    w = w[np.isfinite(w) & (np.abs(w) < 1e3)]  # the singular M's infinite eigenvalues
-    assert sig > 0
-    assert np.max(w.real) == pytest.approx(sig, rel=1e-7)
-    assert rightmost(st, 20.0, guess=1.0).real == pytest.approx(sig, rel=1e-8)
+    for j, lam in enumerate(lams):
+        st.assemble(lam)
+        A, M = (m.copy().convert("dense").getDenseArray() for m in (st.A, st.M))
+        w = eig(-A, M, right=False)
+        w = w[np.isfinite(w) & (np.abs(w) < 1e3)]  # the singular M's infinite eigenvalues
+        assert np.max(w.real) == pytest.approx(res.sigma[0, j], rel=1e-7, abs=1e-12), lam
+    assert res.sigma[0, 1] > 0
 
 
 def test_light_near_base_is_unstable_and_heavy_near_base_stable():
