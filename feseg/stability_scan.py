@@ -94,14 +94,13 @@ def scan(cfg: Config, times: Sequence[float], wavelengths: Sequence[float],
     lams = np.asarray(sorted(wavelengths), dtype=float)
     res = Scan(times, [], lams, np.empty((len(times), lams.size)),
                np.empty((len(times), lams.size)))
-    stab = None
     for it, t in enumerate(times):
         last = it == len(times) - 1
         run = simulate(column_config(cfg, t), base_dir if last else None, comm=comm,
                        progress=False, prefix="feseg_stability_base_")
         model = run.model
-        if stab is None:
-            stab = FourierStability(column_config(cfg, t), model.msh, model.k)
+        # on this run's own mesh, at its h(t) (a previous run's mesh has a previous h)
+        stab = FourierStability(column_config(cfg, t), model.msh, model.k)
         set_base_from_column(stab, model)
         res.heights.append(model.h)
         for j, lam in enumerate(lams):
@@ -262,8 +261,10 @@ def sigma_along(cfg: Config, times: Sequence[float], wavelengths: Sequence[float
     """sigma_j(t_i): the rightmost eigenvalue of the frozen-time problem
     -A(w0(t_i)) x = sigma M(w0(t_i)) x at each wavelength, with w0(t_i) the column state of
     ``cfg`` at t_i along ONE column run (steps capped at ``dt_max``; states between steps on the
-    integrator's polynomial). One :class:`FourierStability` is built and re-based at every time;
-    each search starts from the previous time's eigenvalue at that wavelength."""
+    integrator's polynomial). One :class:`FourierStability` is built and re-based at every time.
+    Every search starts from ``target`` (right of the spectrum), not from the previous time's
+    eigenvalue: the rightmost eigenvalue grows from ~1e-6 at rest, and a target just right of a
+    small old value finds the eigenvalue nearest to it, not the rightmost one."""
     times = np.asarray(sorted(float(t) for t in times))
     lams = np.asarray(wavelengths, dtype=float)
     model, states = column_evolution(cfg, float(times[-1]), dt_max, prefix=prefix)
@@ -272,7 +273,6 @@ def sigma_along(cfg: Config, times: Sequence[float], wavelengths: Sequence[float
     sig = np.empty((times.size, lams.size))
     sig_i = np.empty_like(sig)
     heights = np.empty(times.size)
-    guess = np.full(lams.size, float(target))
     for i, t in enumerate(times):
         x, h = state_at(states, float(t))
         model.set_height(h)
@@ -280,9 +280,8 @@ def sigma_along(cfg: Config, times: Sequence[float], wavelengths: Sequence[float
         set_base_from_column(stab, model)
         heights[i] = h
         for j, lam in enumerate(lams):
-            s = rightmost(stab, float(lam), float(guess[j]))
+            s = rightmost(stab, float(lam), float(target))
             sig[i, j], sig_i[i, j] = s.real, s.imag
-            guess[j] = s.real + max(0.3 * abs(s.real), 1e-4)
     return Evolution(times, heights, lams, sig, sig_i)
 
 

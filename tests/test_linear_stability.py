@@ -116,6 +116,17 @@ def test_light_near_base_is_unstable_and_heavy_near_base_stable():
     assert lams[0] < lm < lams[-1] and sm >= lnb.sigma[0].max()
 
 
+def test_growth_rate_of_a_base_time_does_not_depend_on_the_other_times():
+    """Each base state is analysed on its own run's mesh at its own h(t): scanning t = 50 and
+    100 gives at t = 100 what scanning t = 100 alone gives (an operator kept on the first run's
+    mesh had the first h, and sigma(20 d) at t = 200 was 1.3 % off)."""
+    both = scan(_granular("light-near-base"), [50.0, 100.0], [20.0], progress=False)
+    alone = scan(_granular("light-near-base"), [100.0], [20.0], progress=False)
+    assert both.heights[1] == pytest.approx(alone.heights[0], rel=1e-12)
+    assert both.sigma[1, 0] == pytest.approx(alone.sigma[0, 0], rel=1e-9)
+    assert both.heights[0] < both.heights[1]  # the layer dilates as the flow develops
+
+
 def test_refine_maximum_of_a_parabola_in_log_wavelength():
     """A parabola in ln(lambda) is recovered exactly from a coarse grid."""
     lams = np.geomspace(5, 100, 9)

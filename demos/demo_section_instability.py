@@ -1,0 +1,269 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: light
+#       format_version: '1.5'
+#       jupytext_version: 1.16.1
+# ---
+
+# # The light-near-base instability in the y–z cross-section (the paper's section 7)
+#
+# Kumawat, Sahu & Tripathi (arXiv:2407.13412, section 7) start their periodic DEM chute with
+# the light grains below the heavy ones. The DEM overturns between t ≈ 250 and 500: plumes of
+# light grains rise in the cross-slope (y–z) plane, the heavy grains collect in columns at the
+# z boundaries of the 20 d box, and the light grains reach the surface. The paper's 1D model
+# cannot do this: it needs until t ≈ 2400 to bring the light grains up.
+#
+# This demo runs feseg's cross-section model (docs/model-2d.md) on the binary case (ratio 2,
+# 25°, 50/50) and the ternary case (1:2:3, equal thirds), and compares them with the 1D column
+# and with the linear stability of the column's own states (docs/instability-2d.md).
+#
+# ## The model
+#
+# On the (y, z) section, invariant downslope, with u = (u_x, u_y, u_z), p and f_i:
+#
+# $$\rho_b(\partial_t u + (u\cdot\nabla)u - g) = \nabla\cdot\sigma,\quad \nabla\cdot u = 0,\quad
+#   \partial_t f_i + \nabla\cdot(u f_i + f_i v_i e_y - D\nabla f_i) = 0,$$
+#
+# with σ = −p(I + β e_y e_y) + μ(I) p D/(γ̇/2) (the 1D anisotropy as a normal stress on planes
+# parallel to the base), ρ_b = φ(I)ρ_mix, and the segregation velocity and diffusivity of the
+# 1D model. The z-invariant section *is* the 1D column (tests/test_cross_section.py).
+#
+# ## Linear theory
+#
+# A mode ∝ cos(kz) e^{σt} of the column state at time t grows at the rate σ(k; t) that
+# `feseg.linear_stability` computes from the same weak form. In a box of width W only
+# λ = W/n fit.
+#
+# ## Set-up
+#
+# Under `CI` or `FESEG_FAST` the cross-sections run on a 1 d mesh to t = 500 and the checks
+# that need the full runs are skipped. Run it under MPI to halve the time:
+#
+#     .venv/bin/mpiexec -n 2 .venv/bin/python demos/demo_section_instability.py
+#
+# The outputs go to `out_demo_section_instability/` (or `--out DIR`).
+
+# +
+import math
+import time
+
+from mpi4py import MPI
+
+import casetools as ct
+import numpy as np
+
+from feseg.output import read_csv, read_profiles
+from feseg.params import load_config
+from feseg.plotting import plot_run
+from feseg.run import simulate
+from feseg.stability_scan import scan
+
+comm = MPI.COMM_WORLD
+root = ct.output_root("demo_section_instability")
+checks = ct.Checks("section_instability")
+ROOT0 = comm.rank == 0
+FAST_MESH = ["numerics.cells=24", "numerics.cells_z=20"] if ct.FAST else []
+T_2D = 500.0 if ct.FAST else 1000.0
+DEM_WINDOW = (250.0, 500.0)
+
+
+def say(*a):
+    if ROOT0:
+        print(*a, flush=True)
+
+
+def crossing(t, a, b):
+    """First time a - b changes sign from negative to positive (linear interpolation)."""
+    d = np.asarray(a) - np.asarray(b)
+    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
+    if idx.size == 0:
+        return math.inf
+    i = idx[0]
+    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
+
+
+def run(config, key, t_end, extra=()):
+    """A run of ``config`` to t_end in root/key; its diagnostics columns and wall time."""
+    cfg = load_config(ct.CONFIGS / config, [f"numerics.t_end={t_end}",
+                                            "output.progress_every_s=30", *extra])
+    tic = time.perf_counter()
+    res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
+    wall = time.perf_counter() - tic
+    say(f"{key}: t = {res.t:g} in {wall:.0f} s ({res.stats.steps} steps, "
+        f"{res.stats.newton_its} Newton iterations, on {comm.size} rank(s))")
+    return read_csv(root / key / "diagnostics.csv") if ROOT0 else None, wall
+
+
+# -
+
+# ## 1. The column's linear stability
+#
+# σ(λ) of the binary light-near-base column (started from rest, as the 2D runs) at
+# t = 50–300. Only λ = 20 d (mode 1) and 10 d (mode 2) fit the DEM's box.
+
+# +
+cfg_1d = load_config(ct.CONFIGS / "binary_r2_25deg_light_near_base.toml",
+                     ["numerics.cells=48", "output.progress_every_s=0"])
+base_times = [50.0, 100.0, 150.0, 200.0, 250.0, 300.0]
+lams = np.geomspace(5.0, 100.0, 25)
+if ROOT0:
+    from feseg.stability_scan import write as write_scan
+
+    disp = scan(cfg_1d, base_times, np.unique(np.r_[lams, 10.0, 20.0]), progress=True)
+    write_scan(disp, root / "stability")
+    j20 = int(np.argmin(np.abs(disp.wavelengths - 20.0)))
+    j10 = int(np.argmin(np.abs(disp.wavelengths - 10.0)))
+    sigma20 = disp.sigma[:, j20]
+    sigma10 = disp.sigma[:, j10]
+    for t, s20, s10, lm in zip(base_times, sigma20, sigma10, disp.lam_max, strict=True):
+        print(f"  t = {t:4.0f}: sigma(20 d) = {s20:.4f}, sigma(10 d) = {s10:.4f}, "
+              f"lambda_max = {lm:.1f} d")
+    checks.check("binary: the 20 d mode grows faster than the 10 d mode at t = 200",
+                 sigma20[3] - sigma10[3], 0.0, math.inf, "linear theory")
+    checks.check("binary: e-folding time of the 20 d mode at t = 200", 1 / sigma20[3], 20, 100,
+                 "RT in O(10-100) against O(1000) for 1D segregation")
+# -
+
+# ## 2. The binary case: 1D column against the cross-section
+
+# +
+col, wall_1d = run("binary_r2_25deg_light_near_base.toml", "binary_column", 3000.0,
+                   ["output.xdmf_every=3000"])
+sec, wall_2d = run("section_binary_r2_25deg_light_near_base.toml", "binary_section", T_2D,
+                   FAST_MESH)
+if ROOT0:
+    plot_run(root / "binary_section", dpi=ct.DPI)
+    t1, t2 = col["t"], sec["t"]
+    cross_1d = crossing(t1, col["ycom_light"], col["ycom_heavy"])
+    cross_2d = crossing(t2, sec["ycom_light"], sec["ycom_heavy"])
+    say(f"y_com cross: 2D t = {cross_2d:.1f}, 1D t = {cross_1d:.1f}")
+    checks.check("binary: 1D crossing time", cross_1d, 2000, 2900, "paper: 1D ~ 2400")
+    checks.check("binary: 2D crossing time inside the DEM window", cross_2d, *DEM_WINDOW,
+                 "paper section 7: DEM overturns between t ~ 250 and 500", full=True)
+    checks.check("binary: 2D crossing / 1D crossing", cross_2d / cross_1d, 0.0, 0.3,
+                 "quick segregation in 2D")
+    # one heavy column per period (the DEM's columns at the box's z boundaries, up to a shift:
+    # the periodic box has no preferred z)
+    k = int(np.argmin(np.abs(t2 - min(400.0, T_2D))))
+    checks.check("binary: mode 1 / mode 2 amplitude of the heavy grains at t = 400",
+                 sec["amp_heavy_1"][k] / max(sec["amp_heavy_2"][k], 1e-30), 1.0, math.inf,
+                 "paper: heavy grains in columns at the z boundaries")
+    # species conserved
+    drift = max(abs(sec[f"mean_f_{n}"] - sec[f"mean_f_{n}"][0]).max() for n in ("light", "heavy"))
+    checks.check("binary: largest drift of a species' mean", drift, 0.0, 1e-9, "conservation")
+    # growth of mode 1 in the linear phase against the theory
+    win = (t2 >= 100.0) & (t2 <= 200.0)
+    rate = np.polyfit(t2[win], np.log(sec["amp_light_1"][win]), 1)[0]
+    theory = float(np.mean(np.interp(t2[win], base_times, sigma20)))
+    say(f"mode-1 growth t = 100-200: {rate:.4f} (linear theory along the base: {theory:.4f})")
+    checks.check("binary: measured mode-1 growth / linear theory, t = 100-200", rate / theory,
+                 0.8, 1.2, "the random start is not a pure eigenmode (see "
+                 "benchmarks/growth_vs_theory.py for the controlled comparison)", full=True)
+# -
+
+# ## 3. The ternary case
+#
+# The DEM shows the medium and then the light grains at the surface by t ≈ 250–300, and a pure
+# light top layer that grows until t ≈ 500. "At the surface" here: the width-averaged
+# concentration in the top 2 d exceeds 1/2.
+
+# +
+T_3 = 500.0 if ct.FAST else 600.0
+col3, _ = run("ternary_321_25deg_light_near_base.toml", "ternary_column", 3000.0,
+              ["output.xdmf_every=3000"])
+sec3, _ = run("section_ternary_321_25deg_light_near_base.toml", "ternary_section", T_3,
+              FAST_MESH)
+
+
+def surface_arrival(outdir, name, band=2.0, level=0.5):
+    """First profile time at which the mean f_name over the top ``band`` exceeds ``level``."""
+    for t, prof in read_profiles(outdir / "profiles.h5", "raw"):
+        y, f = prof["y"], prof[f"f_{name}"]
+        top = y >= y.max() - band
+        if np.trapezoid(f[top], y[top]) / (y[top].max() - y[top].min()) > level:
+            return t
+    return math.inf
+
+
+def pure_layer(outdir, name, level=0.9):
+    """(t, thickness of the top layer where the width-averaged f_name > level) at the profile
+    times: the distance from the surface down to the first node below ``level``."""
+    out = []
+    for t, prof in read_profiles(outdir / "profiles.h5", "raw"):
+        y, f = prof["y"][::-1], prof[f"f_{name}"][::-1]  # from the surface down
+        below = np.flatnonzero(f < level)
+        out.append((t, float(y[0] - y[below[0]]) if below.size else float(y[0] - y[-1])))
+    return out
+
+
+if ROOT0:
+    plot_run(root / "ternary_section", dpi=ct.DPI)
+    d3 = root / "ternary_section"
+    t_med, t_light = surface_arrival(d3, "medium"), surface_arrival(d3, "light")
+    say(f"ternary 2D: medium at the surface by t = {t_med:g}, light by t = {t_light:g}")
+    layer = pure_layer(d3, "light")
+    say("ternary 2D: pure-light top layer (f > 0.9) " +
+        ", ".join(f"t = {t:g}: {th:.2f} d" for t, th in layer))
+    checks.check("ternary: light reaches the surface (2D)", t_light, 200.0, 350.0,
+                 "paper: light at the surface by t ~ 250-300", full=True)
+    checks.check("ternary: the medium arrives no later than the light", t_light - t_med, 0.0,
+                 math.inf, "paper: medium, then light", full=True)
+    th = dict(layer)
+    checks.check("ternary: pure-light layer grows from t = 300 to 500", th.get(500.0, 0.0)
+                 - th.get(300.0, 0.0), 0.0, math.inf, "paper: grows until t ~ 500", full=True)
+    c3 = crossing(col3["t"], col3["ycom_light"], col3["ycom_heavy"])
+    c3_2d = crossing(sec3["t"], sec3["ycom_light"], sec3["ycom_heavy"])
+    say(f"ternary light/heavy y_com cross: 2D t = {c3_2d:.1f}, 1D t = {c3:.1f}")
+    checks.check("ternary: 2D light/heavy crossing / 1D", c3_2d / c3, 0.0, 0.3,
+                 "quick segregation in 2D")
+# -
+
+# ## 4. Figure: y_com(t) in 2D, in 1D and the DEM window
+
+# +
+if ROOT0:
+    plt = ct.pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    ax = axes[0]
+    for name, c in (("light", "C0"), ("heavy", "C3")):
+        ax.plot(sec["t"], sec[f"ycom_{name}"], color=c, label=f"{name}, 2D")
+        ax.plot(col["t"], col[f"ycom_{name}"], color=c, ls="--", label=f"{name}, 1D")
+    ax.axvspan(*DEM_WINDOW, color="0.85", label="DEM overturn")
+    ax.set_xlim(0, 1000)
+    ax.set_xlabel("t")
+    ax.set_ylabel(r"$y_{com}$ ($d$)")
+    ax.set_title("binary, ratio 2")
+    ax.legend(fontsize=7)
+    ax = axes[1]
+    for name, c in (("light", "C0"), ("medium", "C2"), ("heavy", "C3")):
+        ax.plot(sec3["t"], sec3[f"ycom_{name}"], color=c, label=f"{name}, 2D")
+        ax.plot(col3["t"], col3[f"ycom_{name}"], color=c, ls="--")
+    ax.axvspan(*DEM_WINDOW, color="0.85")
+    ax.set_xlim(0, 1000)
+    ax.set_xlabel("t")
+    ax.set_title("ternary 1:2:3 (dashed: 1D)")
+    ax.legend(fontsize=7)
+    ax = axes[2]
+    ax.semilogy(sec["t"], sec["amp_light_1"], color="k", label="mode 1 (λ = 20 d)")
+    ax.semilogy(sec["t"], sec["amp_light_2"], color="0.5", label="mode 2 (λ = 10 d)")
+    t_th = np.array(base_times)
+    a100 = float(np.interp(100.0, sec["t"], sec["amp_light_1"]))
+    pred = a100 * np.exp(np.cumsum(np.r_[0, np.diff(t_th[t_th >= 100]) *
+                                         0.5 * (sigma20[t_th >= 100][1:] +
+                                                sigma20[t_th >= 100][:-1])]))
+    ax.semilogy(t_th[t_th >= 100], pred, "o:", color="C1",
+                label=r"linear theory, $e^{\int\sigma dt}$")
+    ax.set_xlabel("t")
+    ax.set_ylabel("amplitude of f_light")
+    ax.set_xlim(0, 600)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(root / "section_instability.png", dpi=ct.DPI)
+    checks.extra.update({"cross_2d": cross_2d, "cross_1d": cross_1d, "wall_2d_s": wall_2d,
+                         "ranks": comm.size})
+    checks.write(root)
+    checks.assert_all()
+# -
