@@ -133,3 +133,27 @@ def test_refine_maximum_of_a_parabola_in_log_wavelength():
     sig = 0.04 - 0.01 * (np.log(lams) - np.log(37.0)) ** 2
     lm, sm = refine_maximum(lams, sig)
     assert lm == pytest.approx(37.0, rel=1e-10) and sm == pytest.approx(0.04, rel=1e-12)
+
+
+def test_stability_cli_writes_the_dispersion_files(tmp_path):
+    """`feseg stability CONFIG --times ...` writes dispersion.csv, most_unstable.csv and the
+    PNG, and its numbers are those of :func:`scan`; bad input exits 2 naming the option."""
+    from feseg.cli import main
+    from feseg.output import read_csv
+
+    cfg = tmp_path / "lnb.toml"
+    cfg.write_text('[mixture]\nnames = ["light", "heavy"]\ndensity_ratios = [1.0, 2.0]\n'
+                   'composition = [0.5, 0.5]\ninitial = "light-near-base"\n'
+                   '[numerics]\ncells = 24\n')
+    out = tmp_path / "out"
+    assert main(["stability", str(cfg), "--times", "100", "--wavelengths", "20,40",
+                 "--out", str(out)]) == 0
+    disp = read_csv(out / "dispersion.csv")
+    ref = scan(_granular("light-near-base"), [100.0], [20.0, 40.0], progress=False)
+    assert np.allclose(disp["sigma"], ref.sigma[0], rtol=1e-8)
+    assert np.allclose(disp["k"], 2 * np.pi / np.array([20.0, 40.0]))
+    best = read_csv(out / "most_unstable.csv")
+    assert best["sigma_max"][0] == pytest.approx(ref.sigma[0].max(), rel=1e-9)  # 10 digits
+    assert (out / "dispersion.png").stat().st_size > 0 and (out / "base").is_dir()
+    assert main(["stability", str(cfg), "--times", "-5"]) == 2
+    assert main(["stability", str(cfg), "--times", "50", "--wavelengths", "0,10"]) == 2
