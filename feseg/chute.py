@@ -242,17 +242,12 @@ class ChuteModel(SteppedModelMixin):
         """Write the initial v, f, sigma into ``w``; returns the initial layer height (a CSV
         profile whose inventory differs from mixture.composition warns, InventoryWarning)."""
         W = self.W
-        h = cfg["chute.h_min"]
-        vel_kind = cfg["mixture.initial_velocity"]
-        if vel_kind == "bagnold" and cfg["numerics.layer_height"] == "dilatant":
-            _, phi, _ = initial.steady_state(cfg)
-            h = cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi
+        h = initial.initial_height(cfg)
         self.set_height(h)
         arr = self.w.x.array
         Vu, mu = W.sub(0).collapse()
         fu = fem.Function(Vu)
-        if vel_kind == "bagnold":
-            fu.interpolate(lambda x: initial.bagnold_velocity(cfg, x[0], h)[None, :])
+        fu.interpolate(lambda x: initial.initial_velocity(cfg, x[0], h)[None, :])
         arr[mu] = fu.x.array
         comp = np.asarray(cfg["mixture.composition"])
         if self.comm.rank == 0:

@@ -106,6 +106,8 @@ def _run(args: argparse.Namespace, comm: MPI.Comm) -> int:
     cfg = load_config(args.config, args.overrides)
     out = args.out or Path("out") / args.config.stem
     try:
+        if cfg["handoff.to_column"]:
+            return _hybrid(cfg, out, args, comm)
         res = simulate(cfg, out, comm=comm, resume=args.resume, progress=not args.quiet)
     except Interrupted as e:
         if comm.rank == 0:
@@ -129,6 +131,28 @@ def _run(args: argparse.Namespace, comm: MPI.Comm) -> int:
               f"{s.newton_its} Newton its; setup+JIT {s.setup_s:.2f} s, solve {s.solve_s:.2f} s, "
               f"output {s.output_s:.2f} s\nfeseg: {ycom}  v_avg = {final.get('v_avg', 0):.3f}"
               f"\nfeseg: outputs in {out}")
+    if args.plot and comm.rank == 0:
+        _plot(out)
+    return 0
+
+
+def _hybrid(cfg, out: Path, args: argparse.Namespace, comm: MPI.Comm) -> int:
+    """The cross-section, then the column (``handoff.to_column``, :mod:`feseg.handoff`)."""
+    from feseg.handoff import simulate_hybrid
+
+    if args.resume:
+        raise ConfigError("--resume", "a hybrid run (handoff.to_column = true) cannot be "
+                          "resumed yet: resume its parts (DIR, DIR/column) as plain runs")
+    res = simulate_hybrid(cfg, out, comm=comm, progress=not args.quiet)
+    if comm.rank == 0:
+        last = res.column if res.column is not None else res.section
+        final = last.rows[-1] if last.rows else {}
+        ycom = "  ".join(f"ycom_{n} = {final.get(f'ycom_{n}', float('nan')):.3f}"
+                         for n in cfg.names)
+        when = (f"hand-off to the column at t = {res.t_switch:.6g}" if res.t_switch is not None
+                else "no hand-off (the criterion never held)")
+        print(f"feseg: t = {last.t:g}; {when}\nfeseg: {ycom}\nfeseg: outputs in {out} "
+              f"(the column's in {out / 'column'}; both in {out / 'hybrid.csv'})")
     if args.plot and comm.rank == 0:
         _plot(out)
     return 0

@@ -210,20 +210,16 @@ class CrossSectionModel(SteppedModelMixin):
         return s.getConvergedReason(), s.getIterationNumber(), s.getLinearSolveIterations()
 
     def set_initial_state(self, cfg: Config) -> float:
-        """Rest (or Bagnold u_x), lithostatic p, f_i(y - eta(z)) with the perturbation eta;
-        returns the initial layer height."""
-        h = cfg["chute.h_min"]
-        if cfg["mixture.initial_velocity"] == "bagnold" and \
-                cfg["numerics.layer_height"] == "dilatant":
-            _, phi, _ = initial.steady_state(cfg)
-            h = cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi
+        """u_x at rest, Bagnold or from a CSV (:func:`feseg.initial.initial_velocity`),
+        lithostatic p, f_i(y - eta(z)) with the perturbation eta; returns the initial layer
+        height."""
+        h = initial.initial_height(cfg)
         self.set_height(h)
         arr = self.w.x.array
         Vu, mu = self.W.sub(0).collapse()
         fu = fem.Function(Vu)
-        if cfg["mixture.initial_velocity"] == "bagnold":
-            fu.interpolate(lambda x: np.vstack([initial.bagnold_velocity(cfg, x[0], h),
-                                                0 * x[0], 0 * x[0]]))
+        fu.interpolate(lambda x: np.vstack([initial.initial_velocity(cfg, x[0], h),
+                                            0 * x[0], 0 * x[0]]))
         arr[mu] = fu.x.array
         comp = np.asarray(cfg["mixture.composition"])
         if self.comm.rank == 0:
@@ -365,6 +361,52 @@ class CrossSectionModel(SteppedModelMixin):
                for n, v in data.items()}
         res["y"] = self.xi * self.h
         return res
+
+    def nodal_width_average(self, state: np.ndarray | None = None) -> dict | None:
+        """The exact width averages of u_x and f_1..f_N at the y levels of the state's own Q_k
+        nodes, on rank 0 (None elsewhere); collective. At a node level the z-average of a
+        tensor-product field is sum_i M_i f_i / sum_i M_i over the level's nodes, M_i = int v_i
+        (the z-integrals of the basis functions), and the average as a function of y is the
+        degree-k interpolant of these values: a column on the same cells in y with these nodal
+        values has exactly the section's inventory (the hand-off, :mod:`feseg.handoff`)."""
+        if state is not None:
+            self.w_tmp.x.array[:] = state
+        fields = {"v_x": (0, 0)}
+        fields.update({f"f_{n}": (2, i) for i, n in enumerate(self.cfg.names[:-1])})
+        arr, out, levels = self.w_tmp.x.array, {}, None
+        for name, (sub, comp) in fields.items():
+            levels, idx, m, dofs = self._level_weights(sub, comp)
+            vals = self.comm.gather(arr[dofs].copy(), root=0)
+            if self.comm.rank == 0:
+                out[name] = np.bincount(idx, m * np.concatenate(vals)) / np.bincount(idx, m)
+        if self.comm.rank != 0:
+            return None
+        if self.N > 1:
+            out[f"f_{self.cfg.names[-1]}"] = 1.0 - sum(out[f"f_{n}"] for n in self.cfg.names[:-1])
+        out["y"] = levels * self.h
+        return out
+
+    def _level_weights(self, sub: int, comp: int) -> tuple:
+        """(levels, level of each gathered node, M_i, owned dofs in the state array) of the
+        scalar field ``W.sub(sub).sub(comp)``; the levels and M on rank 0 (cached)."""
+        cache = self.__dict__.setdefault("_level_cache", {})
+        if (sub, comp) not in cache:
+            space = self.W.sub(sub)
+            space = space.sub(comp) if space.num_sub_spaces else space  # f of 2 species: (1,)
+            V, dofs = space.collapse()
+            n = V.dofmap.index_map.size_local
+            v = ufl.TestFunction(V)
+            v = v[0] if v.ufl_shape else v
+            M = fem.assemble_vector(fem.form(v * ufl.dx(domain=self.msh)))
+            key = np.round(V.tabulate_dof_coordinates()[:n, 0] / self.h, 9)
+            allk = self.comm.gather(key, root=0)
+            allm = self.comm.gather(M.array[:n].copy(), root=0)
+            levels = idx = m = None
+            if self.comm.rank == 0:
+                levels, idx = np.unique(np.concatenate(allk), return_inverse=True)
+                m = np.concatenate(allm)
+            cache[(sub, comp)] = (levels, idx, m, np.asarray(dofs).ravel()[:n])
+        return cache[(sub, comp)]
 
     def xdmf_fields(self) -> list[fem.Function]:
         """u (3 components), p, I, phi and f_i on the Q1 nodes, evaluated on ``w_tmp``."""

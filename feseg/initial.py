@@ -6,8 +6,10 @@
   s(y) = 1 / (1 + exp(-(y - y_k) / w)) of width w = ``mixture.interface_width`` (w = 0: steps);
 * a CSV path with columns y, f_1..f_N (header row optional), interpolated linearly in y/y_max.
 
-Velocity: ``rest`` (v = 0) or ``bagnold``, the steady monodisperse profile
-v(y) = (2/3) I_theta sqrt(phi g cos(theta) (1 - a tan(theta))) [h^1.5 - (h - y)^1.5].
+Velocity: ``rest`` (v = 0), ``bagnold``, the steady monodisperse profile
+v(y) = (2/3) I_theta sqrt(phi g cos(theta) (1 - a tan(theta))) [h^1.5 - (h - y)^1.5], or a CSV
+y, v_x (a width-averaged cross-section's, the hand-off of :mod:`feseg.handoff`), interpolated
+linearly in y/y_max; its y_max is then the initial layer height.
 """
 
 from __future__ import annotations
@@ -128,6 +130,42 @@ def bagnold_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
     th = cfg.theta
     k = (2.0 / 3.0) * I * math.sqrt(phi * math.cos(th) * (1.0 - a * math.tan(th)))
     return k * (h**1.5 - np.clip(h - y, 0.0, None) ** 1.5)
+
+
+def read_velocity(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a CSV y, v_x (header row optional); (y, v). Raises ConfigError if unreadable."""
+    try:
+        raw = np.atleast_2d(np.genfromtxt(path, delimiter=",", dtype=float))
+    except (OSError, ValueError) as e:
+        raise ConfigError("mixture.initial_velocity", f"cannot read {path}: {e}") from e
+    raw = raw[~np.isnan(raw).any(axis=1)]
+    if raw.shape[1] != 2 or raw.shape[0] < 2 or np.any(np.diff(raw[:, 0]) <= 0):
+        raise ConfigError("mixture.initial_velocity", f"{path} must have two numeric columns "
+                          "y,v_x with y increasing strictly, and at least 2 rows")
+    return raw[:, 0], raw[:, 1]
+
+
+def initial_height(cfg: Config) -> float:
+    """The initial layer height: h_min; h_min phi_max / phi_theta for a Bagnold start of a
+    dilatant layer; the largest y of a velocity CSV."""
+    vel = cfg["mixture.initial_velocity"]
+    if vel == "bagnold" and cfg["numerics.layer_height"] == "dilatant":
+        _, phi, _ = steady_state(cfg)
+        return cfg["chute.h_min"] * cfg["rheology.phi_max"] / phi
+    if vel not in ("rest", "bagnold"):
+        return float(read_velocity(vel)[0][-1])
+    return cfg["chute.h_min"]
+
+
+def initial_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
+    """u_x(y) of the initial state on [0, h]: rest, Bagnold, or a CSV in y / y_max."""
+    vel = cfg["mixture.initial_velocity"]
+    if vel == "rest":
+        return 0.0 * y
+    if vel == "bagnold":
+        return bagnold_velocity(cfg, y, h)
+    yc, vc = read_velocity(vel)
+    return np.interp(y / h, yc / yc[-1], vc)
 
 
 def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:

@@ -88,6 +88,15 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "checkpoint_every": 500.0,
         "progress_every_s": 2.0,
     },
+    # the hybrid run (feseg.handoff): the cross-section until the overturning is over, then the
+    # column from the width-averaged state
+    "handoff": {
+        "to_column": False,
+        "ke_fraction": 0.01,
+        "amplitude_max": 0.05,
+        "inversion_max": 0.02,
+        "check_every": 10.0,
+    },
 }
 
 _CHOICES = {
@@ -203,10 +212,16 @@ def load_config(
 
 
 def _resolve_profile_path(raw: dict, folder: Path) -> None:
-    """A relative CSV path in ``mixture.initial`` is relative to the config file's folder."""
-    init = raw.get("mixture", {}).get("initial") if isinstance(raw.get("mixture"), dict) else None
-    if isinstance(init, str) and init not in INITIAL_KINDS and not Path(init).is_absolute():
-        raw["mixture"]["initial"] = str((folder / init).resolve())
+    """A relative CSV path in ``mixture.initial`` or ``mixture.initial_velocity`` is relative
+    to the config file's folder."""
+    mix = raw.get("mixture")
+    if not isinstance(mix, dict):
+        return
+    for key, words in (("initial", INITIAL_KINDS),
+                       ("initial_velocity", _CHOICES["mixture.initial_velocity"])):
+        v = mix.get(key)
+        if isinstance(v, str) and v not in words and not Path(v).is_absolute():
+            mix[key] = str((folder / v).resolve())
 
 
 def validate(raw: dict) -> Config:
@@ -217,6 +232,7 @@ def validate(raw: dict) -> Config:
     _validate_physics(merged)
     _validate_numerics(merged)
     _validate_output(merged)
+    _validate_handoff(merged)
     cfg = Config(merged)
     _check_steady_flow_exists(cfg)
     return cfg
@@ -322,7 +338,17 @@ def _validate_mixture(merged: dict) -> None:
             )
         mix["initial"] = str(p.resolve())
     _num(merged, "mixture.interface_width", 0.0)
-    _choice(merged, "mixture.initial_velocity")
+    vel = mix["initial_velocity"]
+    if not isinstance(vel, str):
+        raise ConfigError("mixture.initial_velocity", "must be a string")
+    if vel not in _CHOICES["mixture.initial_velocity"]:
+        p = Path(vel)
+        if not p.is_file():
+            raise ConfigError("mixture.initial_velocity",
+                              f"must be one of {', '.join(_CHOICES['mixture.initial_velocity'])}"
+                              f" or a readable CSV file (y,v_x; a relative path is relative to "
+                              f"the config file's folder); {vel!r} is neither")
+        mix["initial_velocity"] = str(p.resolve())
 
 
 def _validate_physics(merged: dict) -> None:
@@ -407,6 +433,20 @@ def _validate_output(merged: dict) -> None:
     if any(not math.isfinite(x) or x < 0 for x in pt):
         raise ConfigError("output.profile_times", f"times must be finite and >= 0 (got {pt!r})")
     out["profile_times"] = sorted(float(x) for x in pt)
+
+
+def _validate_handoff(merged: dict) -> None:
+    """handoff.*: the switch from the cross-section to the column (:mod:`feseg.handoff`)."""
+    ho = merged["handoff"]
+    if not isinstance(ho["to_column"], bool):
+        raise ConfigError("handoff.to_column", "must be true or false")
+    if ho["to_column"] and merged["domain"]["kind"] != "cross-section":
+        raise ConfigError("handoff.to_column", 'needs domain.kind = "cross-section" (a column '
+                          "run is 1D already)")
+    _num(merged, "handoff.ke_fraction", 0.0, 1.0, open_lo=True)
+    _num(merged, "handoff.amplitude_max", 0.0, 1.0, open_lo=True)
+    _num(merged, "handoff.inversion_max", 0.0, 1.0, open_lo=True)
+    _num(merged, "handoff.check_every", 0.0, open_lo=True)
 
 
 def _validate_domain(merged: dict) -> None:

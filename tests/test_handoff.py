@@ -1,0 +1,88 @@
+"""The hybrid run (feseg.handoff): the cross-section hands off to the column when the in-plane
+motion has died out, the state is stably stratified and nearly uniform across the slope; the
+column continues from the width-averaged state without a jump, and a decaying (heavy-near-base)
+perturbation ends where the column alone ends."""
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+
+from feseg.handoff import simulate_hybrid
+from feseg.output import read_csv
+from feseg.params import ConfigError, load_config
+from feseg.run import simulate
+
+
+def _case(kind: str = "cross-section", handoff: bool = True) -> dict:
+    return {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                        "composition": [0.5, 0.5], "initial": "heavy-near-base",
+                        "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
+            "domain": {"kind": kind},
+            "numerics": {"cells": 12, "cells_z": 10, "t_end": 150.0},
+            "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
+                       "xdmf_every": 1e9, "checkpoint_every": 1e9},
+            "handoff": {"to_column": handoff, "check_every": 10.0, "ke_fraction": 0.05}}
+
+
+def test_hybrid_hands_off_without_a_jump_and_ends_where_the_column_ends(tmp_path):
+    """Heavy over light with a mode-1 displacement: the in-plane energy peaks as the interface
+    relaxes, then decays; at the first check with ke_plane <= 5 % of its peak the column takes
+    over. Measured (12 x 10 cells): switch at t = 144.6. At the switch h, v_avg and the
+    inventory agree to 3e-11, 2e-10 and 1e-12 (the exact width average at the Q2 node levels is
+    the column's P2 state); y_com by 3.7e-3 / 8.8e-3 d (the column's first row weights by phi of
+    its initial, unsolved normal stress). At t = 150 y_com_light / y_com_heavy / v_avg / h differ
+    from the column alone by -1.1e-4 / -4e-5 / -1.5e-3 / -1e-4 relative (the two
+    discretisations of the same equations: tests/test_cross_section.py). An earlier transfer of
+    the Q1-node width average lost 1.6e-4 of the inventory and ended 0.45 % off."""
+    out = tmp_path / "hyb"
+    res = simulate_hybrid(load_config(_case()), out, comm=MPI.COMM_SELF, progress=False)
+    assert res.t_switch is not None and 50.0 < res.t_switch < 150.0, res.reason
+    assert "ke_plane" in res.reason and (out / "handoff.json").exists()
+    first = res.column.rows[0]
+    sec = res.at_switch
+    assert first["t"] == pytest.approx(res.t_switch, abs=1e-12)
+    assert first["h"] == pytest.approx(sec["h"], rel=1e-9)
+    for n in ("light", "heavy"):
+        assert abs(first[f"ycom_{n}"] - sec[f"ycom_{n}"]) < 1e-2
+        assert abs(first[f"mean_f_{n}"] - sec[f"mean_f_{n}"]) < 1e-10
+    assert first["v_avg"] == pytest.approx(sec["v_avg"], rel=1e-8)
+    assert sec["ke_plane"] > 0 and max(sec["amp_light_1"], sec["amp_heavy_1"]) < 0.05
+    hyb = read_csv(out / "hybrid.csv")
+    assert np.all(np.diff(hyb["t"]) > 0) and set(hyb["dimension"]) == {1.0, 2.0}
+    assert np.all(hyb["dimension"][hyb["t"] > res.t_switch] == 1.0)
+    col = simulate(load_config(_case("column", handoff=False)), None, comm=MPI.COMM_SELF,
+                   progress=False, prefix="hyb_col_")
+    end, ref = res.column.rows[-1], col.rows[-1]
+    assert end["t"] == pytest.approx(ref["t"])
+    for key in ("ycom_light", "ycom_heavy", "v_avg", "h"):
+        assert end[key] == pytest.approx(ref[key], rel=3e-3), key
+
+
+def test_handoff_needs_a_cross_section():
+    with pytest.raises(ConfigError, match=r"handoff\.to_column"):
+        load_config(_case("column"))
+    with pytest.raises(ConfigError, match=r"handoff\.ke_fraction"):
+        load_config({**_case(), "handoff": {"ke_fraction": 0.0}})
+
+
+def test_column_starts_from_a_velocity_profile(tmp_path):
+    """mixture.initial_velocity = CSV (y, v_x): the column starts with that velocity and with
+    the CSV's largest y as its layer height; a missing file is a one-line config error."""
+    y = np.linspace(0.0, 25.0, 51)
+    v = 0.2 * y
+    csv = tmp_path / "v.csv"
+    np.savetxt(csv, np.column_stack([y, v]), delimiter=",", header="y,v_x", comments="")
+    cfg = load_config({**_case("column", handoff=False),
+                       "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                                   "composition": [0.5, 0.5],
+                                   "initial_velocity": str(csv)},
+                       "numerics": {"cells": 12, "t_end": 1.0}})
+    run = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="vcsv_")
+    first = run.rows[0]
+    assert first["h"] == pytest.approx(25.0)
+    assert first["v_avg"] == pytest.approx(0.2 * 25.0 / 2, rel=1e-10)  # linear: exact in P2
+    with pytest.raises(ConfigError, match=r"mixture\.initial_velocity"):
+        load_config({**_case("column", handoff=False),
+                     "mixture": {"names": ["a"], "density_ratios": [1.0], "composition": [1.0],
+                                 "initial_velocity": str(tmp_path / "missing.csv")}})
