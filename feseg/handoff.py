@@ -14,6 +14,9 @@ true`` in a cross-section config runs the section until, at a check (every
 * the state is nearly uniform across the slope: every species' mode-1 and mode-2 amplitudes
   (``amp_<name>_<n>``) are at most ``amplitude_max``, so the width average loses little.
 
+``handoff.at = T`` > 0 switches instead at the first accepted step at or after T, whatever the
+state (as the paper restarts its 1D model from DEM profiles at a chosen time).
+
 The section's width-averaged concentrations at that time t_s (``handoff_profile.csv``) and its
 downslope velocity (``handoff_profile_velocity.csv``) are then the column's initial state, with
 ``numerics.t_start = t_s`` and the section's h(t_s). Folders: the section's outputs in ``DIR``,
@@ -74,7 +77,8 @@ class _Watch:
 
     def __init__(self, cfg: Config, comm: MPI.Comm, models: list):
         self.cfg, self.comm, self.models = cfg, comm, models
-        self.next_check = cfg["numerics.t_start"] + cfg["handoff.check_every"]
+        at = cfg["handoff.at"]
+        self.next_check = at if at > 0 else cfg["numerics.t_start"] + cfg["handoff.check_every"]
         self.ke_peak = 0.0
         self.state = self.profile = self.scalars = None
         self.reason = ""
@@ -94,6 +98,8 @@ class _Watch:
             f = np.array([prof[f"f_{n}"] for n in self.cfg.names])
             inv, _ = density_inversion(prof["y"], f, np.asarray(self.cfg.masses))
             decision = criterion(scal, inv, self.ke_peak, self.cfg)
+            if self.cfg["handoff.at"] > 0:
+                decision = (True, f"handoff.at = {self.cfg['handoff.at']:g} ({decision[1]})")
         ok, why = self.comm.bcast(decision, root=0)
         if ok:
             self.state, self.profile, self.reason = attempt.state, prof, why

@@ -96,6 +96,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "amplitude_max": 0.05,
         "inversion_max": 0.02,
         "check_every": 10.0,
+        "at": 0.0,
     },
 }
 
@@ -447,6 +448,7 @@ def _validate_handoff(merged: dict) -> None:
     _num(merged, "handoff.amplitude_max", 0.0, 1.0, open_lo=True)
     _num(merged, "handoff.inversion_max", 0.0, 1.0, open_lo=True)
     _num(merged, "handoff.check_every", 0.0, open_lo=True)
+    _num(merged, "handoff.at", 0.0)
 
 
 def _validate_domain(merged: dict) -> None:
