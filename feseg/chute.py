@@ -123,6 +123,39 @@ class SteppedModelMixin:
         ev, vmax, ef = glob
         return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
 
+    #: retry a failed lagged-Jacobian solve with fresh Jacobians (see :meth:`solve`)
+    retry_with_fresh_jacobian = True
+
+    def solve(self) -> tuple[int, int, int]:
+        """One Newton solve from the current ``w``; (reason, Newton its, linear its).
+
+        With ``numerics.jacobian_lag`` > 1 a failed solve is retried once from the same start
+        with a fresh Jacobian at every iteration: the stale factorisation a chord method keeps
+        (across steps, with ``jacobian_lag_persists``) can fail where Newton converges, and it
+        would fail again at every smaller dt (seen in the ternary cross-section at t = 339,
+        docs/model-2d.md). The iteration counts include both solves."""
+        lag = self.cfg["numerics.jacobian_lag"]
+        x0 = self.w.x.array.copy() if lag > 1 and self.retry_with_fresh_jacobian else None
+        self.problem.solve()
+        s = self.snes
+        reason, its, lits = (s.getConvergedReason(), s.getIterationNumber(),
+                             s.getLinearSolveIterations())
+        if reason < 0 and x0 is not None:
+            self.w.x.array[:] = x0
+            opts, key = PETSc.Options(), f"{s.getOptionsPrefix() or ''}snes_lag_jacobian"
+            opts[key] = 1
+            s.setFromOptions()
+            try:
+                self.problem.solve()
+            finally:
+                opts[key] = lag
+                s.setFromOptions()
+            self.fresh_jacobian_retries = getattr(self, "fresh_jacobian_retries", 0) + 1
+            reason = s.getConvergedReason()
+            its += s.getIterationNumber()
+            lits += s.getLinearSolveIterations()
+        return reason, its, lits
+
     def species_values(self, arr: np.ndarray) -> np.ndarray:
         """Nodal values of all N species, shape (n_nodes, N), from a state array."""
         if self.N == 1:
@@ -323,14 +356,6 @@ class ChuteModel(SteppedModelMixin):
         self.h = h
 
     # ------------------------------------------------------------------ solve
-    def solve(self) -> tuple[int, int, int]:
-        """One Newton solve from the current ``w``; returns (reason, newton its, linear its)."""
-        self.problem.solve()
-        reason = self.snes.getConvergedReason()
-        its = self.snes.getIterationNumber()
-        lits = self.snes.getLinearSolveIterations()
-        return reason, its, lits
-
     # ------------------------------------------------------------------ diagnostics
     def _build_diagnostics(self, dx: ufl.Measure) -> None:
         cl = self.closures(self.w_tmp)

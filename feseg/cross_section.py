@@ -203,12 +203,6 @@ class CrossSectionModel(SteppedModelMixin):
         self.msh.geometry.x[:, 0] = self._x_ref * (h / self.h_ref)
         self.h = h
 
-    def solve(self) -> tuple[int, int, int]:
-        """One Newton solve from the current ``w``; (reason, Newton its, linear its)."""
-        self.problem.solve()
-        s = self.snes
-        return s.getConvergedReason(), s.getIterationNumber(), s.getLinearSolveIterations()
-
     def set_initial_state(self, cfg: Config) -> float:
         """u_x at rest, Bagnold or from a CSV (:func:`feseg.initial.initial_velocity`),
         lithostatic p, f_i(y - eta(z)) with the perturbation eta; returns the initial layer
