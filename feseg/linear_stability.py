@@ -238,9 +238,12 @@ class FourierStability:
 
     def species_part(self, mode: Mode, i: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(cos, sin) parts of species i's eigenfunction at its dofs."""
-        _, ic = self.V.sub(2).sub(i).collapse()
-        _, is_ = self.V.sub(self.n_parts + 2).sub(i).collapse()
-        return mode.vector[np.asarray(ic)], mode.vector[np.asarray(is_)]
+        def dofs(part: int) -> np.ndarray:
+            sub = self.V.sub(part)
+            sub = sub.sub(i) if sub.num_sub_spaces else sub  # two species: shape (1,)
+            return np.asarray(sub.collapse()[1]).ravel()
+
+        return mode.vector[dofs(2)], mode.vector[dofs(self.n_parts + 2)]
 
 
 def dispersion(stab: FourierStability, wavelengths: Sequence[float], target: float = 1.0,

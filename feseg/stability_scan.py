@@ -223,7 +223,7 @@ def column_evolution(cfg: Config, t_end: float, dt_max: float | None = None,
             states.append(ColumnState(c["numerics.t_start"], self.w.x.array.copy(), h))
             return h
 
-    def keep(t_n: float, dt: float, a) -> None:
+    def keep(t_n: float, dt: float, a: object) -> None:
         """on_attempt: store each accepted state."""
         if a.why is None and a.state is not None:
             states.append(ColumnState(a.state.t, a.state.x.copy(), a.state.h))

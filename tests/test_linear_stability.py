@@ -114,6 +114,14 @@ def test_light_near_base_is_unstable_and_heavy_near_base_stable():
     assert np.all(hnb.sigma[0] < 0), hnb.sigma
     lm, sm = lnb.lam_max[0], lnb.sigma_max[0]
     assert lams[0] < lm < lams[-1] and sm >= lnb.sigma[0].max()
+    # the unstable mode displaces the interface: its f_light part peaks at mid-depth
+    st = lnb.stability
+    mode = st.growth_rates(lams[3], target=0.5)[0]
+    c, s = st.species_part(mode)
+    amp = np.hypot(c, s)
+    V, _ = st.V.sub(2).collapse()
+    y = V.tabulate_dof_coordinates()[:, 0]
+    assert amp.size == y.size and 0.3 < y[np.argmax(amp)] / y.max() < 0.7
 
 
 def test_growth_rate_of_a_base_time_does_not_depend_on_the_other_times():
