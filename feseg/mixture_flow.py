@@ -202,12 +202,24 @@ class NewtonianMixture(Mixture):
 
     def __init__(self, msh: mesh.Mesh, cfg: Config, mesh_axes: Sequence[str],
                  viscosities: Sequence[float] = (1.0,),
-                 gravity: Sequence[float] = (0.0, -1.0, 0.0)):
-        """``viscosities``: eta_i per species (one value: all equal). ``gravity``: the vector g
-        in the velocity axes (x, y, z), in units of the g of feseg's scales (so its magnitude
-        scales the body force against the inertia rho u_t: a large |g| with eta_i scaled by
-        the same factor keeps the time scale eta / (delta rho |g| h) and makes the flow
-        Stokes-like)."""
+                 gravity: Sequence[float] = (0.0, -1.0, 0.0), bounded: bool = False,
+                 diffusivity: float = 0.0):
+        """``viscosities``: eta_i per species (one value: all equal).
+
+        ``gravity``: the vector g in the velocity axes (x, y, z), in units of the g of feseg's
+        scales. Its magnitude sets the body force against the inertia rho u_t: a large |g|
+        with the eta_i scaled by the same factor keeps the time scale eta / (delta rho |g| h)
+        and makes the flow Stokes-like.
+
+        ``bounded``: the viscosity sees the concentrations clipped to [0, 1],
+        eta = sum_i eta_i min(max(f_i, 0), 1), so that the over- and undershoots of an
+        unlimited advection scheme at a sharp front cannot take eta out of
+        [min eta_i, max eta_i] (or below 0). Off by default: the clip has no derivative at
+        f = 0 and 1 (linearisations about pure layers).
+
+        ``diffusivity``: a constant D >= 0 in J_i = -D grad f_i (0: pure advection, the
+        benchmark's physics; a small D is a numerical regularisation of unresolved fronts).
+        """
         super().__init__(msh, cfg, mesh_axes)
         eta = list(viscosities) * (self.N if len(viscosities) == 1 else 1)
         if len(eta) != self.N or min(eta) <= 0:
@@ -217,6 +229,11 @@ class NewtonianMixture(Mixture):
             raise ValueError(f"gravity must be a 3-vector (x, y, z) (got {gravity})")
         self.eta = [fem.Constant(msh, PETSc.ScalarType(e)) for e in eta]
         self.g = [fem.Constant(msh, PETSc.ScalarType(c)) for c in g]
+        self.bounded = bounded
+        if diffusivity < 0:
+            raise ValueError(f"diffusivity must be >= 0 (got {diffusivity})")
+        self.diffusivity = float(diffusivity)
+        self.D = fem.Constant(msh, PETSc.ScalarType(diffusivity))
 
     def gravity(self) -> Any:
         """The constant vector g of the constructor (default (0, -1, 0))."""
@@ -224,7 +241,10 @@ class NewtonianMixture(Mixture):
 
     def constitutive(self, cl: dict) -> dict:
         """tau = 2 eta(f) D, sigma = -p I + tau, phi = 1."""
-        eta = sum(e * fi for e, fi in zip(self.eta, cl["f"], strict=True))
+        f = cl["f"]
+        if self.bounded:
+            f = [ufl.min_value(ufl.max_value(fi, 0.0), 1.0) for fi in f]
+        eta = sum(e * fi for e, fi in zip(self.eta, f, strict=True))
         tau = 2.0 * eta * cl["D"]
         return {"eta": eta, "tau": tau, "phi": 1.0 + 0.0 * cl["p"],
                 "sigma": -cl["p"] * ufl.Identity(3) + tau,
@@ -235,10 +255,15 @@ class NewtonianMixture(Mixture):
         return 0.0 * cl["p"]
 
     def transport(self, cl: dict, grad_f: list) -> tuple[list, list]:
-        """No segregation, no diffusion: J_i = 0 (advection by the mixture only)."""
-        cl["D_f"] = 0.0 * cl["p"]
-        zero = ufl.as_vector([0.0] * len(self.mesh_axes))
-        return [zero] * (self.N - 1), [0.0 * cl["p"]] * (self.N - 1)
+        """No segregation: J_i = -D grad f_i (D = 0 by default: advection by the mixture only,
+        J_i = 0 exactly, as before the diffusivity existed)."""
+        speeds = [0.0 * cl["p"]] * (self.N - 1)
+        if self.diffusivity == 0.0:
+            cl["D_f"] = 0.0 * cl["p"]
+            zero = ufl.as_vector([0.0] * len(self.mesh_axes))
+            return [zero] * (self.N - 1), speeds
+        cl["D_f"] = self.D + 0.0 * cl["p"]
+        return [-self.D * g for g in grad_f], speeds
 
 
 __all__ = ["GranularMixture", "Jet", "Mixture", "NewtonianMixture", "Tests", "mesh_jet"]
