@@ -44,10 +44,12 @@
 #
 #     .venv/bin/mpiexec -n 2 .venv/bin/python demos/demo_section_instability.py
 #
-# The outputs go to `out_demo_section_instability/` (or `--out DIR`).
+# The outputs go to `out_demo_section_instability/` (or `--out DIR`). A run folder that already
+# holds the completed run of the same configuration is reused; `--fresh` reruns everything.
 
 # +
 import math
+import sys
 import time
 
 from mpi4py import MPI
@@ -85,10 +87,27 @@ def crossing(t, a, b):
     return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
 
 
+def finished(outdir, cfg):
+    """True if ``outdir`` holds a completed run of exactly ``cfg`` (then it is reused:
+    ``--fresh`` reruns everything)."""
+    import json
+
+    summary, stored = outdir / "run_summary.json", outdir / "config.toml"
+    if "--fresh" in sys.argv or not (summary.exists() and stored.exists()):
+        return False
+    done = json.loads(summary.read_text())
+    same = load_config(stored).sections == cfg.sections
+    return same and done.get("t", -1) >= cfg["numerics.t_end"] - 1e-9
+
+
 def run(config, key, t_end, extra=()):
-    """A run of ``config`` to t_end in root/key; its diagnostics columns and wall time."""
+    """A run of ``config`` to t_end in root/key (reused if already complete); its diagnostics
+    columns and wall time."""
     cfg = load_config(ct.CONFIGS / config, [f"numerics.t_end={t_end}",
                                             "output.progress_every_s=30", *extra])
+    if finished(root / key, cfg):
+        say(f"{key}: reusing the completed run in {root / key} (--fresh reruns it)")
+        return (read_csv(root / key / "diagnostics.csv") if ROOT0 else None), math.nan
     tic = time.perf_counter()
     res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
     wall = time.perf_counter() - tic
