@@ -26,9 +26,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import expit
+
+# scipy (optimize ~0.3 s, special ~0.06 s of import) is imported inside the few functions that
+# use it: a model run imports this module (feseg.initial) but rarely calls them.
 
 __all__ = [
     "RHO_LIGHT",
@@ -183,6 +184,8 @@ def steady_inertial_number(
         hi *= 2.0
         if hi > 1e8:  # pragma: no cover - unreachable for finite parameters
             raise ValueError("steady_inertial_number: no bracket found")
+    import scipy.optimize
+
     return float(scipy.optimize.brentq(g, 0.0, hi, xtol=1e-15, rtol=4.0 * np.finfo(float).eps))
 
 
@@ -394,6 +397,8 @@ class _SteadySegregation:
         def residual(beta: NDArray[np.float64]) -> NDArray[np.float64]:
             ints = self._species_integrals(unpack(beta))
             return np.log(ints[1:]) - math.log(float(ints.sum())) - log_fbar[1:]
+
+        import scipy.optimize
 
         beta0 = log_fbar[1:] - log_fbar[0]
         sol = scipy.optimize.root(residual, beta0, method="hybr", options={"xtol": 1e-14})
@@ -618,6 +623,8 @@ def gray_chugunov_steady(z: ArrayLike, phi0: float, Pe: float) -> NDArray[np.flo
         raise ValueError("phi0 must lie in (0, 1)")
     if Pe == 0.0:
         return np.full_like(z, phi0)
+    from scipy.special import expit
+
     log_k = math.log(-math.expm1(-Pe * (1.0 - phi0))) - math.log(-math.expm1(-Pe * phi0))
     return expit(-(Pe * (z - phi0) + log_k))
 

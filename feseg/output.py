@@ -1,11 +1,14 @@
-"""Files a run writes (rank 0 only; the CSV is flushed after every row, profiles.h5 as below):
+"""Files a run writes (rank 0 only). Rows are buffered in memory and reach the files at every
+checkpoint, at the end of the run (also an interrupted or failed one), and at least every
+``flush_every_s`` wall seconds (:meth:`feseg.recorder.Recorder.flush`), so a killed run loses at
+most the rows since the last flush, which ``--resume`` recomputes:
 
 * ``diagnostics.csv``: one row per ``output.every``;
 * ``profiles.h5``: ``/raw/<k>`` and ``/avg/<k>`` groups (attribute ``t``) with datasets y, f_<name>,
   v_x, P, tau, I, phi, rho_mix; ``/spacetime`` with t, h, xi and f_<name> (n_t, n_y) appended at
-  every diagnostics row (in batches of 64 rows and at every checkpoint, so a killed run loses
-  at most the rows since the last checkpoint, which ``--resume`` recomputes);
-* ``fields.xdmf`` (+ .h5): the time series for ParaView (written by all ranks);
+  every diagnostics row;
+* ``fields.xdmf`` (+ .h5): the time series for ParaView (:class:`FieldsXDMF` in serial runs; under
+  MPI DOLFINx's XDMFFile, written by all ranks);
 * ``checkpoint.h5``: the solver state (see :mod:`feseg.run`).
 """
 
@@ -19,7 +22,7 @@ import numpy as np
 
 
 class DiagnosticsCSV:
-    """Append-only CSV with a fixed header; flushed after every row."""
+    """Append-only CSV with a fixed header; rows are queued and written by :meth:`flush`."""
 
     def __init__(self, path: Path, columns: list[str], resume_t: float | None = None):
         self.path, self.columns = path, columns
@@ -35,18 +38,29 @@ class DiagnosticsCSV:
             self._w = csv.writer(self._fh)
             self._w.writerow(columns)
         self._fh.flush()
+        self._buf: list[list[str]] = []
 
     def write(self, row: dict) -> None:
-        """Write one row (missing columns are left empty)."""
-        self._w.writerow([_fmt(row.get(c, "")) for c in self.columns])
+        """Queue one row (missing columns are left empty); it reaches the file at :meth:`flush`."""
+        self._buf.append([_fmt(row.get(c, "")) for c in self.columns])
+
+    def flush(self) -> None:
+        """Write the queued rows and flush the file."""
+        if self._buf:
+            self._w.writerows(self._buf)
+            self._buf.clear()
         self._fh.flush()
 
     def close(self) -> None:
-        """Close the file."""
-        self._fh.close()
+        """Flush and close the file."""
+        try:
+            self.flush()
+        finally:
+            self._fh.close()
 
 
 def _fmt(v: object) -> str:
+    """A CSV cell: floats with 10 significant digits, anything else as its text."""
     if isinstance(v, float):
         return f"{v:.10g}"
     return str(v)
@@ -97,28 +111,32 @@ class ProfileStore:
                     for k in list(fh.get(grp, {}).keys()):
                         if fh[grp][k].attrs["t"] > resume_t + 1e-9:
                             del fh[grp][k]
-        # kept open for speed; profile sets are flushed as they are written, space-time rows
-        # in batches of ``batch`` rows and at every checkpoint (:meth:`flush`), so a killed run
-        # loses at most the rows since the last flush (a resume recomputes them)
+        # kept open for speed; space-time rows are queued and written in one piece by
+        # :meth:`flush` (at checkpoints, the end of the run and every few seconds), profile sets
+        # are written as they come and reach the disk at the next flush; a killed run loses at
+        # most what came since the last flush (a resume recomputes it)
         self._fh = h5py.File(path, "a")
         self._buf: list = []
-        self.batch = 64
 
     def close(self) -> None:
         """Flush and close the file."""
-        self.flush()
-        self._fh.close()
+        try:
+            self.flush()
+        finally:
+            self._fh.close()
 
     def append_spacetime(self, t: float, h: float, f: np.ndarray) -> None:
-        """Queue f (N, n_y) at time t; rows reach the file in batches (see :meth:`flush`)."""
+        """Queue f (N, n_y) at time t; the rows reach the file at :meth:`flush`."""
         self._buf.append((t, h, f))
-        if len(self._buf) >= self.batch:
-            self.flush()
 
     def flush(self) -> None:
         """Write the queued space-time rows and flush the file."""
-        if not self._buf:
-            return
+        if self._buf:
+            self._write_spacetime()
+        self._fh.flush()
+
+    def _write_spacetime(self) -> None:
+        """Append the queued rows to the /spacetime datasets."""
         st = self._fh["spacetime"]
         n, k = st["t"].shape[0], len(self._buf)
         for ds in ("t", "h"):
@@ -130,10 +148,10 @@ class ProfileStore:
             ds.resize(n + k, axis=0)
             ds[n:] = np.array([b[2][i] for b in self._buf])
         self._buf.clear()
-        self._fh.flush()
 
-    def write_profile(self, kind: str, t: float, data: dict[str, np.ndarray], n_avg: int = 1):
-        """Write one profile set under /raw or /avg."""
+    def write_profile(self, kind: str, t: float, data: dict[str, np.ndarray],
+                      n_avg: int = 1) -> None:
+        """Write one profile set under /raw, /avg or /snapshots (on disk at the next flush)."""
         fh = self._fh
         grp = fh.require_group(kind)
         key = f"{len(grp):03d}"
@@ -141,8 +159,19 @@ class ProfileStore:
         g.attrs["t"] = t
         g.attrs["snapshots"] = n_avg
         for n, v in data.items():
-            g.create_dataset(n, data=v)
-        fh.flush()
+            _dataset(g, n, v)
+
+
+def _dataset(parent: h5py.Group, name: str, values: np.ndarray) -> None:
+    """``parent.create_dataset(name, data=values)`` (contiguous, the array's dtype, missing
+    groups created) through h5py's low-level calls, about 4x faster for small arrays."""
+    arr = np.ascontiguousarray(values)
+    lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
+    lcpl.set_create_intermediate_group(True)
+    ftype = h5py.h5t.py_create(arr.dtype)
+    d = h5py.h5d.create(parent.id, name.encode(), ftype, h5py.h5s.create_simple(arr.shape),
+                        lcpl=lcpl)
+    d.write(h5py.h5s.ALL, h5py.h5s.ALL, arr, mtype=ftype)
 
 
 def read_profiles(path: str | Path, kind: str = "raw") -> list[tuple[float, dict]]:
@@ -182,3 +211,106 @@ def export_profile(outdir: str | Path, t: float, csv_path: str | Path, kind: str
     np.savetxt(out, np.column_stack(cols), delimiter=",", header=header, comments="",
                fmt="%.12g")
     return out
+
+
+#: XDMF topology types of the DOLFINx cell names
+_XDMF_TOPOLOGY = {"interval": "PolyLine", "triangle": "Triangle", "quadrilateral": "Quadrilateral",
+                  "tetrahedron": "Tetrahedron", "hexahedron": "Hexahedron"}
+
+
+def _time_str(t: float) -> str:
+    """A time as DOLFINx's XDMF writer spells it (17 significant digits, as %.17g)."""
+    return f"{t:.17g}"
+
+
+class FieldsXDMF:
+    """fields.xdmf + fields.h5 of a serial run, the same XML and datasets as DOLFINx's XDMFFile
+    writes (a mesh ``/Mesh/<mesh>/{topology,geometry}`` per frame, each function's values at the
+    nodes under ``/Function/<name>/<t>`` in a temporal collection that refers to its frame's
+    mesh), but queued in memory and written in one piece by :meth:`flush`. DOLFINx rewrites the
+    whole XML file and flushes the HDF5 file at every function written, which cost 10 ms a frame
+    in 1D (more than the solve at the default output settings)."""
+
+    def __init__(self, path: Path):
+        """Create the (empty) HDF5 file; the XML follows at the first :meth:`flush`."""
+        self.path, self.h5 = path, path.with_suffix(".h5")
+        self._domain: list[str | list[str]] = []  # mesh grids (str) and collections (lists)
+        self._collections: dict[str, list[str]] = {}
+        self._pending: list[tuple[str, np.ndarray]] = []  # (dataset, values) to write
+        with h5py.File(self.h5, "w"):  # as DOLFINx: the HDF5 file now, the XML at the first frame
+            pass
+
+    def write_frame(self, mesh_name: str, cell: str, topology: np.ndarray,
+                    geometry: np.ndarray, t: float, fields: list[tuple[str, np.ndarray]]) -> None:
+        """Queue one frame: the mesh (topology (n_cells, k) in VTK order, geometry (n, 2 or 3))
+        and the fields (name, values (n, 1 or 3)) at time ``t``."""
+        h5 = self.h5.name
+        mesh = f"/Mesh/{mesh_name}"
+        n_c, k = topology.shape
+        gtype = "XYZ" if geometry.shape[1] == 3 else "XY"
+        self._domain.append(
+            f'    <Grid Name="{mesh_name}" GridType="Uniform">\n'
+            f'      <Topology TopologyType="{_XDMF_TOPOLOGY[cell]}" NumberOfElements="{n_c}" '
+            f'NodesPerElement="{k}">\n'
+            f'        <DataItem Dimensions="{n_c} {k}" NumberType="Int" Format="HDF">'
+            f'{h5}:{mesh}/topology</DataItem>\n'
+            f'      </Topology>\n'
+            f'      <Geometry GeometryType="{gtype}">\n'
+            f'        <DataItem Dimensions="{geometry.shape[0]} {geometry.shape[1]}" '
+            f'Format="HDF">{h5}:{mesh}/geometry</DataItem>\n'
+            f'      </Geometry>\n'
+            f'    </Grid>\n')
+        self._pending += [(f"{mesh}/topology", topology), (f"{mesh}/geometry", geometry)]
+        ts = _time_str(t)
+        xpath = f"/Xdmf/Domain/Grid[@GridType='Uniform'][@Name='{mesh_name}']"
+        for name, values in fields:
+            if name not in self._collections:
+                self._collections[name] = []
+                self._domain.append(self._collections[name])
+            ds = f"/Function/{name}/{ts.replace('.', '_')}"
+            kind = "Scalar" if values.shape[1] == 1 else "Vector"
+            self._collections[name].append(
+                f'      <Grid Name="{name}" GridType="Uniform">\n'
+                f'        <xi:include xpointer="xpointer({xpath}/*[self::Topology or '
+                f'self::Geometry])" />\n'
+                f'        <Time Value="{ts}" />\n'
+                f'        <Attribute Name="{name}" AttributeType="{kind}" Center="Node">\n'
+                f'          <DataItem Dimensions="{values.shape[0]} {values.shape[1]}" '
+                f'Format="HDF">{h5}:{ds}</DataItem>\n'
+                f'        </Attribute>\n'
+                f'      </Grid>\n')
+            self._pending.append((ds, values))
+
+    def flush(self) -> None:
+        """Write the queued datasets (the HDF5 file is opened and closed here, so it is
+        complete between flushes), then the XML that refers to them."""
+        if not self._pending:
+            return
+        with h5py.File(self.h5, "a") as fh:
+            for ds, values in self._pending:
+                _dataset(fh, ds, values)
+        self._pending.clear()
+        self._write_xml()
+
+    def _write_xml(self) -> None:
+        """fields.xdmf with every frame written so far (replaced atomically)."""
+        parts = ['<?xml version="1.0"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n'
+                 '<Xdmf Version="3.0" xmlns:xi="https://www.w3.org/2001/XInclude">\n'
+                 '  <Domain>\n']
+        for item in self._domain:
+            if isinstance(item, str):
+                parts.append(item)
+            else:
+                name = item[0].split('"', 2)[1]
+                parts.append(f'    <Grid Name="{name}" GridType="Collection" '
+                             'CollectionType="Temporal">\n')
+                parts += item
+                parts.append("    </Grid>\n")
+        parts.append("  </Domain>\n</Xdmf>\n")
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text("".join(parts))
+        tmp.replace(self.path)
+
+    def close(self) -> None:
+        """Write what is queued."""
+        self.flush()

@@ -3,8 +3,15 @@
 Events (diagnostics rows, raw and 20-snapshot-averaged profiles, XDMF frames) fall at fixed
 times. Between two accepted steps they are evaluated on the state of the integrator's own
 interpolating polynomial (:meth:`feseg.stepper.History.polynomial`), so output times never
-constrain the step size. Rank 0 writes the CSV and HDF5 files, every rank the XDMF; every
-rank-0 file operation goes through :func:`feseg.parallel.on_root`.
+constrain the step size. Rank 0 writes the CSV and HDF5 files, every rank the XDMF under MPI
+(a serial run writes it with :class:`feseg.output.FieldsXDMF`); every rank-0 file operation goes
+through :func:`feseg.parallel.on_root`.
+
+What is written is buffered in memory and reaches the disk at every checkpoint, at the end of the
+run (also an interrupted or failed one: :meth:`Recorder.close`) and at least every
+:data:`FLUSH_EVERY_S` wall seconds. A run without an output folder skips the XDMF frames and
+does not gather the f profile of a diagnostics row unless the stratification check needs it
+(the raw and averaged profiles are still evaluated: instrumented models observe them).
 """
 
 from __future__ import annotations
@@ -20,10 +27,12 @@ from typing import Any
 from mpi4py import MPI
 
 import numpy as np
+from dolfinx.cpp.io import extract_vtk_connectivity
 from dolfinx.io import XDMFFile
+from dolfinx.mesh import to_string
 
 import feseg
-from feseg.output import DiagnosticsCSV, ProfileStore
+from feseg.output import DiagnosticsCSV, FieldsXDMF, ProfileStore
 from feseg.parallel import on_root
 from feseg.params import Config
 from feseg.stepper import History
@@ -32,6 +41,9 @@ log = logging.getLogger("feseg")
 
 #: spacing and count of the snapshots averaged for a profile (as the paper's DEM averages)
 AVG_SPACING, AVG_COUNT = 0.1, 20
+
+#: wall seconds after which buffered rows are written even without a checkpoint
+FLUSH_EVERY_S = 10.0
 
 
 class UnstableStratificationWarning(UserWarning):
@@ -127,11 +139,13 @@ class Recorder:
         self.rows: list[dict] = []
         self.last_dt = cfg["numerics.dt"]
         self.warned = False
-        self.csv = self.store = self.xdmf = None
+        self.csv = self.store = self.xdmf = self.fields = None
+        self._flushed = time.perf_counter()
         if outdir is not None:
             self._open(resume_t)
 
     def _open(self, resume_t: float | None) -> None:
+        """Open (rank 0) the CSV, profiles.h5 and the XDMF series; write config.toml."""
         names, outdir, model = self.names, self.outdir, self.model
         columns = ["t", *model.diagnostic_columns()]
         columns += ["dt", "steps", "newton_its", "linear_its", "rejected"]
@@ -145,16 +159,45 @@ class Recorder:
         on_root(self.comm, open_files)
         # a killed writer can leave fields.h5 unopenable: a resumed run starts a new series
         name = "fields.xdmf" if resume_t is None else f"fields_resumed_t{resume_t:g}.xdmf"
-        self.xdmf = XDMFFile(self.comm, str(outdir / name), "w")
         self.frames = 0
+        self._layout = self._frame_layout() if self.comm.size == 1 else None
+        if self._layout is not None:
+            self.fields = on_root(self.comm, lambda: FieldsXDMF(outdir / name))
+        else:
+            self.xdmf = XDMFFile(self.comm, str(outdir / name), "w")
+
+    def _frame_layout(self) -> tuple[str, np.ndarray, dict] | None:
+        """(cell name, VTK-ordered topology, {field: node -> dof map}) for the serial XDMF
+        writer, or None (use DOLFINx's writer) if an output field is not a P1-type Lagrange
+        function on the mesh nodes."""
+        msh = self.model.msh
+        gdm = np.asarray(msh.geometry.dofmaps[0])
+        n_nodes = msh.geometry.x.shape[0]
+        perms = {}
+        for fn in self.model.xdmf_fields():
+            V = fn.function_space
+            dm = np.asarray(V.dofmap.list)
+            n_dofs = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+            if dm.shape != gdm.shape or n_dofs != n_nodes or V.dofmap.index_map_bs > 3:
+                return None
+            perm = np.empty(n_nodes, dtype=np.int64)
+            perm[gdm.ravel()] = dm.ravel()
+            perms[fn.name] = perm
+        topology = extract_vtk_connectivity(gdm, msh.topology.cell_type)
+        return to_string(msh.topology.cell_type), topology, perms
 
     def emit_until(self, hist: History, t_hi: float) -> None:
-        """Emit every event with time <= t_hi on the polynomial through ``hist``."""
+        """Emit every event with time <= t_hi on the polynomial through ``hist`` (events at the
+        same time share one evaluation of it; XDMF frames only with an output folder)."""
+        s = None
         while self.ev_i < len(self.events) and self.events[self.ev_i][0] <= t_hi + 1e-9:
             tk, kind, k = self.events[self.ev_i]
-            s = hist.polynomial(tk)
-            self.emit(tk, kind, k, s.x, s.h)
             self.ev_i += 1
+            if kind == "xdmf" and self.outdir is None:
+                continue
+            if s is None or s.t != tk:
+                s = hist.polynomial(tk)
+            self.emit(tk, kind, k, s.x, s.h)
 
     def emit(self, tk: float, kind: str, k: int, state: np.ndarray, hk: float) -> None:
         """Evaluate one output event on ``state`` at grid height ``hk``."""
@@ -167,7 +210,7 @@ class Recorder:
             self._diag_row(tk, hk)
         elif kind in ("raw", "avg"):
             self._profile(tk, kind, k)
-        elif kind == "xdmf" and self.xdmf is not None:
+        elif kind == "xdmf" and (self.xdmf is not None or self._layout is not None):
             self._frame(tk)
         model.set_height(h_save)
         self.stats.output_s += time.perf_counter() - tt
@@ -175,6 +218,9 @@ class Recorder:
     def _frame(self, tk: float) -> None:
         """One ParaView frame on the true geometry: the mesh at this frame's h(t) is written
         under its own name (mesh_<n>) and the fields refer to it, so the layer dilates."""
+        if self._layout is not None:
+            self._queue_frame(tk)
+            return
         msh, name = self.model.msh, self.model.msh.name
         grid = f"mesh_{self.frames}"
         msh.name = grid
@@ -187,12 +233,32 @@ class Recorder:
             self.xdmf.write_function(fn, tk, mesh_xpath=xpath)
         self.frames += 1
 
+    def _queue_frame(self, tk: float) -> None:
+        """A frame of a serial run: nodal values and geometry copied into the XDMF buffer."""
+        cell, topology, perms = self._layout
+        x = self.model.msh.geometry.x
+        geometry = x[:, :3 if self.model.msh.geometry.dim == 3 else 2].copy()
+        fields = []
+        for fn in self.model.xdmf_fields():
+            bs = fn.function_space.dofmap.index_map_bs
+            v = fn.x.array.reshape(-1, bs)[perms[fn.name]]
+            if bs == 2:  # XDMF vectors have three components
+                v = np.hstack([v, np.zeros((v.shape[0], 1))])
+            fields.append((fn.name, v))
+        grid = f"mesh_{self.frames}"
+        on_root(self.comm, lambda: self.fields.write_frame(grid, cell, topology, geometry, tk,
+                                                           fields))
+        self.frames += 1
+
     def _diag_row(self, tk: float, hk: float) -> None:
         st = self.stats
         row = {"t": tk, **self.model.scalars()}
         row.update(dt=self.last_dt, steps=st.steps, newton_its=st.newton_its,
                    linear_its=st.linear_its, rejected=st.rejected)
         self.rows.append(row)
+        check = not self._stratification_known()
+        if self.outdir is None and not check:
+            return  # the f profile would be neither written nor checked: not gathered
         prof = self.model.profiles(fields=[f"f_{n}" for n in self.names])
 
         def write() -> None:
@@ -201,10 +267,20 @@ class Recorder:
             f = np.array([prof[f"f_{n}"] for n in self.names])
             if self.store is not None:
                 self.store.append_spacetime(tk, hk, f)
-            self._check_stratification(prof["y"], f, tk)
+            if check:
+                self._check_stratification(prof["y"], f, tk)
+            if time.perf_counter() - self._flushed > FLUSH_EVERY_S:
+                self._flush_root()
 
         on_root(self.comm, write)
-        self.warned = self.comm.bcast(self.warned, root=0)
+        if check:
+            self.warned = self.comm.bcast(self.warned, root=0)
+
+    def _stratification_known(self) -> bool:
+        """No check needed: already warned, a single species, or a model that resolves the
+        overturning (the same on every rank)."""
+        return self.warned or len(self.names) < 2 or getattr(self.model, "captures_overturning",
+                                                                False)
 
     def _profile(self, tk: float, kind: str, k: int) -> None:
         prof = self.model.profiles()
@@ -232,8 +308,7 @@ class Recorder:
 
     def _check_stratification(self, y: np.ndarray, f: np.ndarray, when: float) -> None:
         """Warn once (rank 0) when a layer-scale density inversion is present."""
-        if self.warned or len(self.names) < 2 or getattr(self.model, "captures_overturning",
-                                                          False):
+        if self._stratification_known():
             return
         inv, ywhere = density_inversion(y, f, np.asarray(self.model.masses))
         if inv > 0.25:
@@ -247,21 +322,41 @@ class Recorder:
                 "resolves it.",
                 UnstableStratificationWarning, stacklevel=2)
 
+    def _flush_root(self) -> None:
+        """Write every buffered row and frame (rank 0)."""
+        for out in (self.csv, self.store, self.fields):
+            if out is not None:
+                out.flush()
+        self._flushed = time.perf_counter()
+
     def flush(self) -> None:
-        """Push buffered space-time rows to disk (before a checkpoint). Collective: the store
-        exists on rank 0 only, so the condition is evaluated inside the rank-0 function."""
-        on_root(self.comm, lambda: self.store.flush() if self.store is not None else None)
+        """Push the buffered rows, profiles and frames to disk (before a checkpoint).
+        Collective: the files exist on rank 0 only, so the conditions are evaluated inside the
+        rank-0 function."""
+        tt = time.perf_counter()
+        try:
+            on_root(self.comm, self._flush_root)
+        finally:
+            self.stats.output_s += time.perf_counter() - tt
 
     def close(self) -> None:
-        """Close every file (collective)."""
+        """Write what is buffered and close every file (collective); every file is closed even
+        if one of them fails."""
         def close_root() -> None:
-            if self.csv is not None:
-                self.csv.close()
-            if self.store is not None:
-                self.store.close()
+            errors = []
+            for out in (self.csv, self.store, self.fields):
+                try:
+                    if out is not None:
+                        out.close()
+                except Exception as e:  # close the others, then report the first
+                    errors.append(e)
+            if errors:
+                raise errors[0]
 
+        tt = time.perf_counter()
         try:
             on_root(self.comm, close_root)
         finally:
             if self.xdmf is not None:
                 self.xdmf.close()
+            self.stats.output_s += time.perf_counter() - tt

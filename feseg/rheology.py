@@ -93,19 +93,33 @@ def wellposedness_coefficient(I: Any, mu_s: float, mu_m: float, I0: float) -> An
 def wellposed_window(mu_s: float, mu_m: float, I0: float) -> tuple[float, float]:
     """(I_1^N, I_2^N): the JFP mu(I) is well-posed (C < 0) for I_1^N < I < I_2^N.
 
-    Both roots of C(I) = 0 are bracketed on a log grid and refined by bisection (Brent).
+    Both roots of C(I) = 0 are bracketed on a log grid and refined by bisection to 1e-14 in ln I.
     For the paper's parameters: (0.01603, 1.3065).
     """
-    from scipy.optimize import brentq
-
     C = lambda s: float(wellposedness_coefficient(math.exp(s), mu_s, mu_m, I0))
     grid = np.linspace(math.log(1e-9), math.log(1e3), 2001)
     vals = np.array([C(s) for s in grid])
     flips = np.flatnonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))
     if flips.size != 2:
         raise ValueError(f"mu(I) (mu_s={mu_s}, mu_m={mu_m}, I0={I0}) has no well-posed window")
-    lo, hi = (math.exp(brentq(C, grid[k], grid[k + 1], xtol=1e-14)) for k in flips)
+    lo, hi = (math.exp(_bisect(C, grid[k], grid[k + 1], 1e-14)) for k in flips)
     return lo, hi
+
+
+def _bisect(g: Any, a: float, b: float, xtol: float) -> float:
+    """A root of g in [a, b] (a sign change) to within xtol, by bisection (no scipy import:
+    scipy.optimize costs 0.3 s of every run's start-up)."""
+    ga = g(a)
+    while b - a > xtol:
+        m = 0.5 * (a + b)
+        gm = g(m)
+        if gm == 0.0:
+            return m
+        if (gm < 0.0) == (ga < 0.0):
+            a, ga = m, gm
+        else:
+            b = m
+    return 0.5 * (a + b)
 
 
 def barker_gray_constant(I1: float, mu_s: float, mu_m: float, I0: float,

@@ -193,12 +193,17 @@ def simulate(
                      nu["t_end"])
 
     def write_checkpoint(dt_next: float) -> None:
+        """Flush the buffered outputs, then write the checkpoint (timed as output)."""
         rec.flush()
-        checkpoint.write(ck_path, model.W, comm, cfg, hist,
-                         {"t": hist.newest.t, "dt": dt_next, "steps": stats.steps,
-                          "newton_its": stats.newton_its, "linear_its": stats.linear_its,
-                          "rejected": stats.rejected, "ctrl_err_prev": stepper.err_prev,
-                          "ctrl_last_dt": rec.last_dt}, rec.avg_acc)
+        tt = time.perf_counter()
+        try:
+            checkpoint.write(ck_path, model.W, comm, cfg, hist,
+                             {"t": hist.newest.t, "dt": dt_next, "steps": stats.steps,
+                              "newton_its": stats.newton_its, "linear_its": stats.linear_its,
+                              "rejected": stats.rejected, "ctrl_err_prev": stepper.err_prev,
+                              "ctrl_last_dt": rec.last_dt}, rec.avg_acc)
+        finally:
+            stats.output_s += time.perf_counter() - tt
 
     tic = time.perf_counter()
     try:
@@ -209,6 +214,8 @@ def simulate(
                        write_checkpoint if ck_path is not None else None, tic,
                        stop_after_steps, on_attempt)
     finally:
+        # whatever ends the run (t_end, an interrupt, a failure), the buffered rows, profiles
+        # and frames are written by rec.close(); its time counts as output, not solve
         stats.solve_s = time.perf_counter() - tic - stats.output_s
         prog(hist.newest.t, dt, 0, stats, force=True)
         rec.close()
