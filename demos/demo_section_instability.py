@@ -39,8 +39,8 @@
 #
 # ## Set-up
 #
-# Under `CI` or `FESEG_FAST` the cross-sections run on a 1 d mesh to t = 500 and the checks
-# that need the full runs are skipped. Run it under MPI to halve the time:
+# Under `CI` or `FESEG_FAST` the cross-sections run on 2 d cells (with a 2 d interface) to
+# t = 500 and the checks that need the full runs are skipped. Run it under MPI to halve the time:
 #
 #     .venv/bin/mpiexec -n 2 .venv/bin/python demos/demo_section_instability.py
 #
@@ -67,8 +67,10 @@ comm = MPI.COMM_WORLD
 root = ct.output_root("demo_section_instability")
 checks = ct.Checks("section_instability")
 ROOT0 = comm.rank == 0
-FAST_MESH = ["numerics.cells=24", "numerics.cells_z=20"] if ct.FAST else []
-T_2D = 500.0 if ct.FAST else 1000.0
+# under CI: 2 d cells, with the interface widened to 2 d so that they resolve it
+FAST_MESH = (["numerics.cells=12", "numerics.cells_z=10", "mixture.interface_width=2.0"]
+             if ct.FAST else [])
+T_2D = 700.0 if ct.FAST else 1000.0  # the 2 d cells of CI overturn later
 DEM_WINDOW = (250.0, 500.0)
 
 
@@ -126,8 +128,9 @@ def run(config, key, t_end, extra=()):
 # +
 cfg_1d = load_config(ct.CONFIGS / "binary_r2_25deg_light_near_base.toml",
                      ["numerics.cells=48", "output.progress_every_s=0"])
-base_times = [50.0, 100.0, 150.0, 200.0, 250.0, 300.0]
-lams = np.geomspace(5.0, 100.0, 25)
+base_times = [100.0, 200.0, 300.0] if ct.FAST else [50.0, 100.0, 150.0, 200.0, 250.0, 300.0]
+lams = np.geomspace(5.0, 100.0, 9 if ct.FAST else 25)
+I200 = base_times.index(200.0)
 if ROOT0:
     from feseg.stability_scan import write as write_scan
 
@@ -141,8 +144,9 @@ if ROOT0:
         print(f"  t = {t:4.0f}: sigma(20 d) = {s20:.4f}, sigma(10 d) = {s10:.4f}, "
               f"lambda_max = {lm:.1f} d")
     checks.check("binary: the 20 d mode grows faster than the 10 d mode at t = 200",
-                 sigma20[3] - sigma10[3], 0.0, math.inf, "linear theory")
-    checks.check("binary: e-folding time of the 20 d mode at t = 200", 1 / sigma20[3], 20, 100,
+                 sigma20[I200] - sigma10[I200], 0.0, math.inf, "linear theory")
+    checks.check("binary: e-folding time of the 20 d mode at t = 200", 1 / sigma20[I200], 20,
+                 100,
                  "RT in O(10-100) against O(1000) for 1D segregation")
 # -
 
@@ -201,7 +205,7 @@ def surface_arrival(outdir, name, band=2.0, level=0.5):
     """First profile time at which the mean f_name over the top ``band`` exceeds ``level``."""
     for t, prof in read_profiles(outdir / "profiles.h5", "raw"):
         y, f = prof["y"], prof[f"f_{name}"]
-        top = y >= y.max() - band
+        top = y >= y.max() - max(band, 1.5 * (y[-1] - y[-2]))  # at least two nodes
         if np.trapezoid(f[top], y[top]) / (y[top].max() - y[top].min()) > level:
             return t
     return math.inf
