@@ -2,18 +2,31 @@
 
 The case is the binary light-near-base start (ratio 2, 25°, 50/50, W = 20 d). The interface
 is 2 d wide, so that the coarsest mesh resolves it, and it starts from a mode-1 displacement of
-0.5 d. It runs to t = 150, while the instability grows linearly. Each run records:
+0.5 d, with the steady Bagnold velocity (``mixture.initial_velocity = "bagnold"``; ``--velocity
+rest`` for the start from rest). It runs to t = 150, while the instability grows linearly. Each
+run records:
 
 * the observables the instability studies use: amp_light_1, ke_plane and y_com at t = 100 and
   150;
 * how far f leaves [0, 1];
-* the cost: steps, Newton iterations and solve seconds, with the JIT reported apart.
+* the cost: steps, Newton iterations and solve seconds, with the JIT reported apart, and every
+  rejected step with its reason.
 
 The differences from the finest run, mesh by mesh, show whether the stabilised and the Galerkin
 transport converge, and to the same answer.
 
-    .venv/bin/python -m benchmarks.section_convergence          # ~10 min on this machine
-    .venv/bin/python -m benchmarks.section_convergence --quick  # 2 meshes, ~1 min
+Why Bagnold: from rest, the layer starts as an eps-regularised plug (gdot ~ eps = 1e-5 above a
+shear front that rises from the base at ~1 d per unit time). Its Newton solves get harder with
+the mesh: 12 x 10 needs <= 5 iterations per step after the first, 24 x 20 fails once
+(DIVERGED_MAX_IT, t = 3.65), and 48 x 40 climbs to 7 iterations and fails by a line search at
+t = 2.46 (docs/stability-2d.md, section 0). The start-up is not what this benchmark measures, so
+it starts from the developed flow, as the paper's fig. 4 does.
+
+    .venv/bin/python -m benchmarks.section_convergence -v       # all 3 meshes x 2 schemes
+    .venv/bin/python -m benchmarks.section_convergence --quick  # 2 meshes
+    .venv/bin/python -m benchmarks.section_convergence -v --meshes 48x40 --stabilisation supg \
+        --csv /tmp/supg_48.csv                                  # one case (run cases apart)
+    .venv/bin/python -m benchmarks.section_convergence --merge /tmp/*.csv   # then merge them
 
 writes ``benchmarks/results/section_convergence.csv``, with the command and a machine row.
 """
@@ -22,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import logging
 import platform
 import sys
 import time
@@ -40,13 +54,14 @@ MESHES = [(12, 10), (24, 20), (48, 40)]
 TIMES = (100.0, 150.0)
 
 
-def case(ny: int, nz: int, stabilisation: str) -> dict:
-    """The light-near-base cross-section on ny x nz cells."""
+def case(ny: int, nz: int, stabilisation: str, velocity: str = "rest") -> dict:
+    """The light-near-base cross-section on ny x nz cells, starting from ``velocity``
+    (``mixture.initial_velocity``: "rest" or "bagnold")."""
     return {
         "domain": {"kind": "cross-section", "width": 20.0},
         "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
                     "composition": [0.5, 0.5], "initial": "light-near-base",
-                    "interface_width": 2.0,
+                    "interface_width": 2.0, "initial_velocity": velocity,
                     "perturbation": {"amplitude": 0.5, "mode": 1}},
         "rheology": {"pressure_min": 0.5},
         "numerics": {"cells": ny, "cells_z": nz, "t_end": TIMES[-1],
@@ -56,13 +71,19 @@ def case(ny: int, nz: int, stabilisation: str) -> dict:
     }
 
 
-def run_one(ny: int, nz: int, stabilisation: str) -> dict:
-    """One run; its observables at TIMES, bounds and cost."""
-    cfg = load_config(case(ny, nz, stabilisation))
-    row: dict = {"cells": ny, "cells_z": nz, "stabilisation": stabilisation}
+def run_one(ny: int, nz: int, stabilisation: str, velocity: str = "rest",
+            verbose: bool = False) -> dict:
+    """One run; its observables at TIMES, bounds, cost and the rejections (with reasons).
+    ``verbose``: feseg's progress line every 30 s."""
+    c = case(ny, nz, stabilisation, velocity)
+    if verbose:
+        c["output"]["progress_every_s"] = 30.0
+    cfg = load_config(c)
+    row: dict = {"cells": ny, "cells_z": nz, "stabilisation": stabilisation,
+                 "initial_velocity": velocity}
     t0 = time.perf_counter()
     try:
-        res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False,
+        res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=verbose,
                        prefix=f"conv_{stabilisation}_{ny}_")
     except Interrupted:
         raise  # Ctrl-C / SIGTERM stops the sweep, not just this run
@@ -71,7 +92,9 @@ def run_one(ny: int, nz: int, stabilisation: str) -> dict:
         return row
     s = res.stats
     row.update(status="ok", wall_s=time.perf_counter() - t0, setup_jit_s=s.setup_s,
-               solve_s=s.solve_s, steps=s.steps, newton_its=s.newton_its,
+               solve_s=s.solve_s, steps=s.steps, newton_its=s.newton_its, rejected=s.rejected,
+               rejections="; ".join(f"t={t:.4g} dt={dt:.3g}: {why}"
+                                    for t, dt, why in s.rejections),
                f_min=min(r["f_min"] for r in res.rows), f_max=max(r["f_max"] for r in res.rows))
     for t in TIMES:
         r = next(r for r in res.rows if abs(r["t"] - t) < 1e-9)
@@ -80,44 +103,94 @@ def run_one(ny: int, nz: int, stabilisation: str) -> dict:
     return row
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the sweep, write the CSV, print the differences from the finest mesh."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="the two coarsest meshes only")
-    args = ap.parse_args(argv)
-    meshes = MESHES[:2] if args.quick else MESHES
-    rows = []
-    for st in ("supg", "none"):
-        for ny, nz in meshes:
-            rows.append(run_one(ny, nz, st))
-            r = rows[-1]
-            print(f"{st} {ny} x {nz}: {r['status']}, {r.get('steps', '-')} steps, "
-                  f"wall {r['wall_s']:.1f} s", flush=True)
+def _read_rows(path: Path) -> list[dict]:
+    """Rows of a CSV written by :func:`_write_rows` (numbers back to float/int)."""
+    def conv(v: str) -> object:
+        for typ in (int, float):
+            try:
+                return typ(v)
+            except ValueError:
+                pass
+        return v
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    return [{k: conv(v) for k, v in r.items() if v != ""} for r in csv.DictReader(lines)]
+
+
+def _write_rows(path: Path, rows: list[dict], argv: list[str]) -> None:
+    """The CSV with the command and a machine row."""
     keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in rows[0], k))
-    RESULTS.parent.mkdir(exist_ok=True)
-    with RESULTS.open("w", newline="") as fh:
-        cmd = [".venv/bin/python", "-m", "benchmarks.section_convergence",
-               *(sys.argv[1:] if argv is None else argv)]
+    path.parent.mkdir(exist_ok=True)
+    with path.open("w", newline="") as fh:
+        cmd = [".venv/bin/python", "-m", "benchmarks.section_convergence", *argv]
         fh.write(f"# command: {' '.join(cmd)}\n")
         fh.write(f"# machine: {platform.node()} {platform.processor() or platform.machine()}, "
                  f"{time.strftime('%Y-%m-%d')}\n")
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    failed = [r for r in rows if r["status"] != "ok"]
+
+
+def _summary(rows: list[dict]) -> None:
+    """Differences from the finest mesh of each scheme, and SUPG against Galerkin."""
     last = f"{TIMES[-1]:g}"
     for st in ("supg", "none"):
-        ok = [r for r in rows if r["stabilisation"] == st and r["status"] == "ok"]
+        ok = sorted((r for r in rows if r["stabilisation"] == st and r["status"] == "ok"),
+                    key=lambda r: r["cells"])
         for r in ok:
             amp, yl = r[f"amp_light_1@{last}"], r[f"ycom_light@{last}"]
             d_amp = abs(amp - ok[-1][f"amp_light_1@{last}"])
+            d_y = abs(yl - ok[-1][f"ycom_light@{last}"])
             print(f"{st:5s} {r['cells']:3d} x {r['cells_z']:3d}: amp_light_1 {amp:.6f} "
-                  f"(|diff from finest| {d_amp:.2e}), ycom_light {yl:.5f}, "
-                  f"f in [{r['f_min']:.2e}, 1 {r['f_max'] - 1:+.2e}], {r['steps']} steps, "
-                  f"solve {r['solve_s']:.1f} s")
+                  f"(|diff from finest| {d_amp:.2e}), ycom_light {yl:.5f} ({d_y:.2e}), "
+                  f"f in [{r['f_min']:.3e}, 1 {r['f_max'] - 1:+.3e}], {r['steps']} steps, "
+                  f"{r['newton_its']} Newton, solve {r['solve_s']:.1f} s")
+    by = {(r["stabilisation"], r["cells"]): r for r in rows if r["status"] == "ok"}
+    for (st, n), r in sorted(by.items()):
+        g = by.get(("none", n))
+        if st == "supg" and g is not None:
+            print(f"{n:3d} cells: |SUPG - Galerkin| amp_light_1 "
+                  f"{abs(r[f'amp_light_1@{last}'] - g[f'amp_light_1@{last}']):.2e}, "
+                  f"ycom_light {abs(r[f'ycom_light@{last}'] - g[f'ycom_light@{last}']):.2e}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the sweep (or some of its cases), write the CSV, print the differences from the
+    finest mesh."""
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the two coarsest meshes only")
+    ap.add_argument("--meshes", default=None, help="e.g. 48x40 (default: all, or --quick)")
+    ap.add_argument("--stabilisation", default="supg,none")
+    ap.add_argument("--velocity", default="bagnold", choices=["rest", "bagnold"],
+                    help="mixture.initial_velocity of every run")
+    ap.add_argument("--csv", type=Path, default=RESULTS, help="where to write the rows")
+    ap.add_argument("-v", "--verbose", action="store_true",
+                    help="log rejections (INFO) and a progress line every 30 s")
+    ap.add_argument("--merge", type=Path, nargs="*", default=None,
+                    help="no runs: merge these CSVs (of single cases) into --csv")
+    args = ap.parse_args(argv)
+    if args.verbose:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.merge is not None:
+        rows = [r for p in args.merge for r in _read_rows(p)]
+    else:
+        if args.meshes:
+            meshes = [tuple(int(x) for x in m.split("x")) for m in args.meshes.split(",")]
+        else:
+            meshes = MESHES[:2] if args.quick else MESHES
+        rows = []
+        for st in args.stabilisation.split(","):
+            for ny, nz in meshes:
+                rows.append(run_one(ny, nz, st, args.velocity, args.verbose))
+                r = rows[-1]
+                print(f"{st} {ny} x {nz}: {r['status']}, {r.get('steps', '-')} steps, "
+                      f"{r.get('rejected', '-')} rejected, wall {r['wall_s']:.1f} s", flush=True)
+    _write_rows(args.csv, rows, argv)
+    _summary(rows)
+    failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         print(f"{r['stabilisation']} {r['cells']} x {r['cells_z']}: {r['status']}")
-    print(f"wrote {RESULTS}")
+    print(f"wrote {args.csv}")
     return 1 if failed else 0
 
 
