@@ -60,7 +60,7 @@ import numpy as np
 from feseg.output import read_csv, read_profiles
 from feseg.params import load_config
 from feseg.plotting import plot_run
-from feseg.run import simulate
+from feseg.run import SimulationError, simulate
 from feseg.stability_scan import scan
 
 comm = MPI.COMM_WORLD
@@ -111,11 +111,18 @@ def run(config, key, t_end, extra=()):
         say(f"{key}: reusing the completed run in {root / key} (--fresh reruns it)")
         return (read_csv(root / key / "diagnostics.csv") if ROOT0 else None), math.nan
     tic = time.perf_counter()
-    res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
+    try:
+        res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
+        say(f"{key}: t = {res.t:g} in {time.perf_counter() - tic:.0f} s ({res.stats.steps} "
+            f"steps, {res.stats.newton_its} Newton iterations, on {comm.size} rank(s))")
+    except SimulationError as e:  # recorded as a failed check below; its outputs are kept
+        say(f"{key}: numerical failure: {e}")
     wall = time.perf_counter() - tic
-    say(f"{key}: t = {res.t:g} in {wall:.0f} s ({res.stats.steps} steps, "
-        f"{res.stats.newton_its} Newton iterations, on {comm.size} rank(s))")
-    return read_csv(root / key / "diagnostics.csv") if ROOT0 else None, wall
+    cols = read_csv(root / key / "diagnostics.csv") if ROOT0 else None
+    if ROOT0:
+        checks.check(f"{key}: reaches t_end = {t_end:g}", float(cols["t"][-1]), t_end - 1e-6,
+                     math.inf, "a numerical failure keeps its outputs (docs/instability-2d.md)")
+    return cols, wall
 
 
 # -
