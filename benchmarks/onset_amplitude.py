@@ -61,7 +61,9 @@ def first_above(t: np.ndarray, v: np.ndarray, level: float) -> float:
 
 def run(amplitude: float, seed: int, t_end: float) -> dict:
     """One section run; its crossing and onset times and cost."""
+    # bounds: the thin light top layer after the overturn leaves [0, 1] by 5e-3 on 1 d cells
     cfg = load_config(CONFIG, {"numerics.cells": 24, "numerics.cells_z": 20,
+                               "numerics.bounds_tolerance": 2e-2,
                                "numerics.t_end": t_end, "output.every": 5.0,
                                "output.progress_every_s": 0.0, "output.profile_times": [],
                                "output.xdmf_every": t_end, "output.checkpoint_every": 1e9,
@@ -86,7 +88,7 @@ def main(argv: list[str] | None = None) -> None:
     """The sweep, its fit t_cross = a + b ln A, the CSV and the figure."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--t-end", type=float, default=700.0)
+    ap.add_argument("--t-end", type=float, default=600.0)
     args = ap.parse_args(argv)
     amps = [0.01, 0.1, 1.0] if args.quick else AMPLITUDES
     rows = [run(a, 1, args.t_end) for a in amps]
