@@ -47,7 +47,10 @@ def config(coarse: bool, extra: dict) -> object:
             "output.xdmf_every": 500.0, "output.checkpoint_every": 1e9,
             "output.profile_times": [500.0, 1000.0, 3000.0], **extra}
     if coarse:
-        over.update({"numerics.cells": 24, "numerics.cells_z": 20})
+        # the thin pure-light top layer that forms after the overturn takes f out of [0, 1] by
+        # 5e-3 at t = 671 on 1 d cells (the demo's tolerance stops the run there)
+        over.update({"numerics.cells": 24, "numerics.cells_z": 20,
+                     "numerics.bounds_tolerance": 2e-2})
     return load_config(CONFIG, over)
 
 
