@@ -63,6 +63,7 @@ from mpi4py import MPI
 
 import numpy as np
 
+from feseg import rt_theory
 from feseg.cross_section import CrossSectionModel
 from feseg.mixture_flow import NewtonianMixture
 from feseg.params import Config, load_config
@@ -80,8 +81,8 @@ GRAVITY = 1.0e4        # |g| in feseg's units; eta_top = delta rho |g| h
 #: eta_bottom / eta_top per case
 CASES = {"1a": 1.0, "1b": 0.1, "1c": 0.01}
 
-#: exact infinitesimal-amplitude growth rates (Ramberg 1968; literature.md section 7.1), checked
-#: against :func:`ramberg_growth_rate` when the module runs
+#: exact infinitesimal-amplitude growth rates (Ramberg 1968; docs/instability-2d.md section 1),
+#: checked against :func:`ramberg_growth_rate` when the module runs
 GAMMA_EXACT = {"1a": 0.010940, "1b": 0.047055, "1c": 0.103835}
 
 #: published (gamma, t of the first v_rms peak, first peak value): van Keken et al. 1997 as
@@ -99,27 +100,10 @@ T_END = {"1a": 260.0, "1b": 85.0, "1c": 60.0}
 
 def ramberg_growth_rate(visc_ratio: float, h1: float = HEIGHT - H_LIGHT, h2: float = H_LIGHT,
                         wavelength: float = 2 * WIDTH) -> float:
-    """Stokes growth rate of two layers between no-slip plates, in units of delta rho g h / eta_top
-    (Ramberg 1968; Gerya 2010; literature.md section 7.1), heavy fluid 1 (h1, eta_1 = 1) over
-    light fluid 2 (h2, eta_2 = visc_ratio):
-
-        gamma = K delta rho g h2 / (2 eta_2),   K = -d12 / (c11 j22 - d12 i21),
-        phi_j = 2 pi h_j / lambda,  E_j = cosh 2 phi_j - 1 - 2 phi_j^2,  r = eta_1 / eta_2,
-        c11 = 2 r phi1^2 / E1 - 2 phi2^2 / E2,
-        d12 = r (sinh 2 phi1 - 2 phi1) / E1 + (sinh 2 phi2 - 2 phi2) / E2,
-        i21 = r phi2 (sinh 2 phi1 + 2 phi1) / E1 + phi2 (sinh 2 phi2 + 2 phi2) / E2,
-        j22 = 2 r phi1^2 phi2 / E1 - 2 phi2^3 / E2.
-    """
-    p1, p2 = 2 * math.pi * h1 / wavelength, 2 * math.pi * h2 / wavelength
-    E1 = math.cosh(2 * p1) - 1 - 2 * p1**2
-    E2 = math.cosh(2 * p2) - 1 - 2 * p2**2
-    r = 1.0 / visc_ratio
-    c11 = 2 * r * p1**2 / E1 - 2 * p2**2 / E2
-    d12 = r * (math.sinh(2 * p1) - 2 * p1) / E1 + (math.sinh(2 * p2) - 2 * p2) / E2
-    i21 = r * p2 * (math.sinh(2 * p1) + 2 * p1) / E1 + p2 * (math.sinh(2 * p2) + 2 * p2) / E2
-    j22 = 2 * r * p1**2 * p2 / E1 - 2 * p2**3 / E2
-    K = -d12 / (c11 * j22 - d12 * i21)
-    return abs(K * h2 / (2 * visc_ratio))
+    """Stokes growth rate of two layers between no-slip plates in units of delta rho g h /
+    eta_top (Ramberg 1968; Gerya 2010): heavy fluid 1 (h1, eta_1 = 1) over light fluid 2 (h2,
+    eta_2 = visc_ratio), :func:`feseg.rt_theory.ramberg_growth_rate`."""
+    return abs(rt_theory.ramberg_growth_rate(h1, h2, wavelength, 1.0, visc_ratio, 1.0))
 
 
 def default_interface_width(cells: int) -> float:

@@ -68,19 +68,24 @@ class Closures:
     fluxes: list  # J_i for the N-1 unknown species
 
 
+def illposed_indicator(I: object, window: tuple[float, float], regularisation: str) -> object:
+    """1 where the mu(I) law in use is ill-posed (Barker et al. 2015), else 0: outside the
+    window (I_1^N, I_2^N) for the JFP law, above I_2^N with the Barker-Gray regularisation."""
+    lo, hi = window
+    high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
+    if regularisation == "barker-gray-2017":
+        return high
+    return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
+
+
 class SteppedModelMixin:
     """What every model shares: the stepper interface (:class:`feseg.stepper.SteppedModel`) on
     top of ``comm``, ``cfg``, ``N``, ``idx_u``, ``idx_f``, ``I_window`` and a
     ``mean_packing_fraction(state)``."""
 
     def illposed_indicator(self, I: object) -> object:
-        """1 where the mu(I) law in use is ill-posed (Barker et al. 2015), else 0: outside
-        (I_1^N, I_2^N) for the JFP law, above I_2^N with the Barker-Gray regularisation."""
-        lo, hi = self.I_window
-        high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
-        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
-            return high
-        return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
+        """:func:`illposed_indicator` of this model's law."""
+        return illposed_indicator(I, self.I_window, self.cfg["rheology.regularisation"])
 
     def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
         """Interpolate the expressions ``self._exprs`` (all, or ``fields``) into ``funcs`` and

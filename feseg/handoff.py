@@ -110,10 +110,9 @@ class _Watch:
 def write_profile_csv(prof: dict, names: list[str], path: Path) -> tuple[Path, Path]:
     """``path``: y, f_<name>... (clipped to [0, 1], each row rescaled to sum 1), and beside it
     ``*_velocity.csv``: y, v_x, the width-averaged downslope velocity."""
-    f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
-    f /= f.sum(axis=0)
-    np.savetxt(path, np.column_stack([prof["y"], *f]), delimiter=",", comments="",
-               header="y," + ",".join(f"f_{n}" for n in names), fmt="%.12g")
+    from feseg.output import write_profile_csv as write_f
+
+    write_f(prof, names, path)
     vpath = path.with_name(path.stem + "_velocity.csv")
     np.savetxt(vpath, np.column_stack([prof["y"], prof["v_x"]]), delimiter=",", comments="",
                header="y,v_x", fmt="%.12g")

@@ -30,7 +30,7 @@ import ufl
 from dolfinx import fem, mesh
 
 from feseg import kinematics, rheology, segregation
-from feseg.chute import friction, model_constants
+from feseg.chute import friction, illposed_indicator, model_constants
 from feseg.forms import (
     cauchy_stress,
     continuity_residual,
@@ -165,12 +165,7 @@ class GranularMixture(Mixture):
     def illposed_indicator(self, cl: dict) -> Any:
         """1 where mu(I) is ill-posed (Barker et al. 2015): outside (I_1^N, I_2^N) for the JFP
         law, above I_2^N with the Barker-Gray (2017) regularisation; else 0."""
-        lo, hi = self.I_window
-        I = cl["I"]
-        high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
-        if self.cfg["rheology.regularisation"] == "barker-gray-2017":
-            return high
-        return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
+        return illposed_indicator(cl["I"], self.I_window, self.cfg["rheology.regularisation"])
 
     def transport(self, cl: dict, grad_f: list) -> tuple[list, list]:
         """J_i = f_i^+ v_i e_y - b gdot d^2 grad f_i with v_i of :mod:`feseg.segregation`."""

@@ -201,15 +201,19 @@ def export_profile(outdir: str | Path, t: float, csv_path: str | Path, kind: str
                           f"{', '.join(f'{x:g}' for x in times) or 'none'}")
     with h5py.File(path, "r") as fh:
         names = [str(n) for n in fh.attrs["species"]]
-    prof = match[0]
+    return write_profile_csv(match[0], names, csv_path)
+
+
+def write_profile_csv(prof: dict[str, np.ndarray], names: list[str],
+                      csv_path: str | Path) -> Path:
+    """``y,f_<name>...`` of a profile as a CSV (an initial state: ``mixture.initial``); the
+    round-off excursions outside [0, 1] are clipped and each row rescaled to sum 1."""
     out = Path(csv_path)
-    # round-off excursions outside [0, 1] are clipped and each row rescaled to sum 1
     f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
     f /= f.sum(axis=0)
-    cols = [prof["y"], *f]
     header = "y," + ",".join(f"f_{n}" for n in names)
-    np.savetxt(out, np.column_stack(cols), delimiter=",", header=header, comments="",
-               fmt="%.12g")
+    np.savetxt(out, np.column_stack([prof["y"], *f]), delimiter=",", header=header,
+               comments="", fmt="%.12g")
     return out
 
 
