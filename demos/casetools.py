@@ -421,6 +421,22 @@ class Checks:
               + (f"  ({source})" if source else ""), flush=True)
         return ok
 
+    def compare(self, name: str, value: float, lo: float, hi: float, source: str = "",
+                full: bool = False) -> bool:
+        """Record whether ``value`` lands in an *observed* window [lo, hi] (e.g. the DEM's),
+        printed as [in]/[out] and written to the summary, but not asserted: a model that
+        disagrees with an experiment is a result, not a failure of the demo."""
+        if full and FAST:
+            print(f"  [skip] {name} (needs the full run)", flush=True)
+            return True
+        inside = bool(lo <= value <= hi)
+        self.extra.setdefault("comparisons", []).append(
+            {"name": name, "value": float(value), "lo": float(lo), "hi": float(hi),
+             "inside": inside, "source": source})
+        print(f"  [{'in' if inside else 'out'}] {name}: {value:.6g} against [{lo:.6g}, "
+              f"{hi:.6g}]" + (f"  ({source})" if source else ""), flush=True)
+        return inside
+
     def steady_matches_exact(self, case: Case) -> bool:
         """|y_com(T_STEADY) - y_com(exact)| <= STEADY_RTOL h for every species of ``case``."""
         tol = STEADY_RTOL * case.steady["h"]

@@ -24,11 +24,14 @@ import numpy as np
 from dolfinx import fem
 
 from feseg.parallel import on_root
-from feseg.params import Config, ConfigError
+from feseg.params import DEFAULTS, Config, ConfigError
 from feseg.stepper import History, State
 
-#: keys a resumed run may change (everything else is the physics or the discretisation)
-RESUMABLE = ("numerics.t_end", "output.")
+#: keys a resume may change (everything else is the physics or the discretisation): the end
+#: time, the outputs, and how the Newton systems are solved (the linear solver and the Jacobian
+#: reuse change the solution only to the solver tolerances)
+RESUMABLE = ("numerics.t_end", "output.", "numerics.linear_solver", "numerics.jacobian_lag",
+             "numerics.jacobian_lag_persists")
 
 
 def cell_layout(V: fem.FunctionSpace) -> tuple[np.ndarray, np.ndarray]:
@@ -52,11 +55,14 @@ def check_config(stored_toml: str, cfg: Config, path: Path) -> None:
             if any(dotted == r or (r.endswith(".") and dotted.startswith(r)) for r in RESUMABLE):
                 continue
             old = stored.get(sec, {}).get(key, "<absent>")
+            if old == "<absent>" and _plain(DEFAULTS.get(sec, {}).get(key)) == _plain(value):
+                continue  # a key newer than the checkpoint, at its default: the same run
             if _plain(old) != _plain(value):
                 raise ConfigError(
                     dotted, f"is {_show(value)} here but {_show(old)} in the checkpoint {path}; "
-                    "--resume continues the same run, so only numerics.t_end and output.* may "
-                    "change (start a new run in another --out folder instead)")
+                    "--resume continues the same run, so only numerics.t_end, output.* and the "
+                    "solver settings (numerics.linear_solver, numerics.jacobian_lag*) may change "
+                    "(start a new run in another --out folder instead)")
 
 
 def _plain(v: Any) -> Any:

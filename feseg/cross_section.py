@@ -44,9 +44,10 @@ from dolfinx import fem, mesh
 
 from feseg import initial, rheology
 from feseg.chute import SteppedModelMixin, newton_options, reason_name
+from feseg.linear_solvers import attach_splits, ksp_options
 from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
 from feseg.params import Config
-from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem, lu_options
+from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem
 
 MESH_AXES = ("y", "z")
 VELOCITY_AXES = ("x", "y", "z")
@@ -119,7 +120,9 @@ class CrossSectionModel(SteppedModelMixin):
                                             lambda x: np.isclose(x[0], self.h_ref))
         tags = mesh.meshtags(self.msh, fdim, np.sort(top), np.full(top.size, 2, dtype=np.int32))
         self.ds_top = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=2)
-        self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
+        # the closures (mu(I), phi(I), 1/gdot) are not polynomials: 3k + 2 by default
+        qdeg = nu["quadrature_degree"] or 3 * k + 2
+        self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": qdeg})
         self.stabilised = cfg["numerics.stabilisation"] in ("auto", "supg")
         self.F = self._residual()
         if source is not None:
@@ -187,15 +190,17 @@ class CrossSectionModel(SteppedModelMixin):
         """One SNES on the periodic (reduced) space with the lid-pressure multiplier."""
         dirs = [(1, 0.0, self.width)] if self.cfg["domain.sides"] == "periodic" else []
         self.pm = PeriodicMap(self.W, dirs)
-        # MUMPS pivots (the saddle point has a zero pressure block); PETSc's LU does not
-        lu = "mumps" if PETSc.Sys().hasExternalPackage("mumps") else \
-            lu_options(self.comm)["pc_factor_mat_solver_type"]
-        opts = newton_options(nu, lu)
+        # auto: MUMPS, which pivots through the saddle point's zero pressure block (PETSc's LU
+        # does not); the block preconditioners get their splits [u, f | p, lambda]
+        newton = {k: v for k, v in newton_options(nu, "mumps").items()
+                  if not k.startswith(("ksp_", "pc_"))}
+        opts = {**newton, **ksp_options(nu["linear_solver"], self.comm, saddle_point=True)}
         q = ufl.TestFunctions(self.W)[1]
         self.problem = PeriodicNonlinearProblem(
             self.F, self.w, self.bcs, self.pm, petsc_options_prefix=self.prefix,
             petsc_options=opts, multiplier=q * self.ds_top)
         self.snes = self.problem.solver
+        attach_splits(self.snes, self.W, self.pm, multiplier=True)
 
     # ------------------------------------------------------------------ stepper interface
     def set_height(self, h: float) -> None:

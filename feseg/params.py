@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -79,6 +80,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "snes_max_it": 25,
         "jacobian_lag": 1,
         "jacobian_lag_persists": False,
+        "linear_solver": "auto",
+        "quadrature_degree": 0,
     },
     "output": {
         "every": 10.0,
@@ -109,6 +112,9 @@ _CHOICES = {
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
     "numerics.stabilisation": ("auto", "none", "supg"),
+    # feseg.linear_solvers.SOLVERS (params imports no PETSc)
+    "numerics.linear_solver": ("auto", "mumps", "superlu_dist", "petsc", "schur-lu",
+                               "schur-gamg"),
 }
 INITIAL_KINDS = ("mixed", "heavy-near-base", "light-near-base")
 
@@ -236,7 +242,26 @@ def validate(raw: dict) -> Config:
     _validate_handoff(merged)
     cfg = Config(merged)
     _check_steady_flow_exists(cfg)
+    _warn_low_pressure_floor(merged)
     return cfg
+
+
+#: the smallest lid floor with which the light-near-base cross-section goes through its overturn
+#: (docs/stability-2d.md section 4: 1e-3 fails at t ~ 150, 0.1 at t ~ 240, 0.5 and 1 go through)
+SECTION_PRESSURE_MIN = 0.5
+
+
+def _warn_low_pressure_floor(merged: dict) -> None:
+    """Warn when an overturning cross-section keeps a lid floor p_min < 0.5: the lid carries
+    tension there, and with a small floor the Newton solves fail in the overturn."""
+    pm = merged["rheology"]["pressure_min"]
+    if (merged["domain"]["kind"] == "cross-section" and pm < SECTION_PRESSURE_MIN
+            and merged["mixture"].get("initial") == "light-near-base"):
+        warnings.warn(f"rheology.pressure_min = {pm:g} in a light-near-base cross-section: the "
+                      "lid carries tension in the overturn and the Newton solves fail with "
+                      f"p_min < {SECTION_PRESSURE_MIN:g} (docs/stability-2d.md, section 4); "
+                      f"set rheology.pressure_min = {SECTION_PRESSURE_MIN:g} or more",
+                      stacklevel=3)
 
 
 def _merge(raw: dict) -> dict[str, dict[str, Any]]:
@@ -411,6 +436,12 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.jacobian_lag", 1, 100, integer=True)
     if not isinstance(merged["numerics"]["jacobian_lag_persists"], bool):
         raise ConfigError("numerics.jacobian_lag_persists", "must be true or false")
+    _choice(merged, "numerics.linear_solver")
+    _num(merged, "numerics.quadrature_degree", 0, 12, integer=True)
+    if nu["linear_solver"].startswith("schur") and merged["domain"]["kind"] == "column":
+        raise ConfigError("numerics.linear_solver", "the block preconditioners (schur-lu, "
+                          "schur-gamg) need a saddle point: use them with domain.kind = "
+                          "cross-section; the column takes auto, mumps, superlu_dist or petsc")
 
 
 def _validate_output(merged: dict) -> None:

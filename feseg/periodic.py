@@ -329,8 +329,10 @@ class PeriodicNonlinearProblem:
         for k, v in (petsc_options or {}).items():
             opts[k] = v
         self._snes.setFromOptions()
+        # a fieldsplit PC reads its sub-solvers' options at set-up (the first solve): keep them
         for k in petsc_options or {}:
-            del opts[k]
+            if not k.startswith("fieldsplit_"):
+                del opts[k]
         opts.prefixPop()
 
     def _setup_multiplier(self, ell: fem.Form) -> None:
