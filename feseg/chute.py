@@ -96,8 +96,15 @@ class SteppedModelMixin:
                 continue
             fn = funcs[n]
             fn.interpolate(e)
-            data[n] = self.comm.gather(fn.x.array[: self._n_owned].copy(), root=0)
+            data[n] = self.gather_owned(fn.x.array[: self._n_owned])
         return data if self.comm.rank == 0 else None
+
+    def gather_owned(self, values: np.ndarray) -> list[np.ndarray] | None:
+        """[copy of ``values`` of each rank] on rank 0, None elsewhere (collective); on one
+        rank no MPI call (a pickled ``comm.gather`` costs ~50 us even there)."""
+        if self.comm.size == 1:
+            return [values.copy()]
+        return self.comm.gather(values.copy(), root=0)
 
     def implied_height(self, state: np.ndarray) -> float:
         """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
@@ -363,25 +370,29 @@ class ChuteModel(SteppedModelMixin):
     # ------------------------------------------------------------------ solve
     # ------------------------------------------------------------------ diagnostics
     def _build_diagnostics(self, dx: ufl.Measure) -> None:
+        """The output machinery on ``w_tmp``: the diagnostic functionals (one vector form,
+        :meth:`_build_scalar_vector`), the profile fields (one Expression,
+        :meth:`_build_profile_expression`) and the depth order of the gathered vertices."""
         cl = self.closures(self.w_tmp)
         y = ufl.SpatialCoordinate(self.msh)[0]
-        forms = [1.0 * dx(domain=self.msh), cl.u[0] * dx, cl.phi * dx,
-                 self.illposed_indicator(cl.I) * dx]
+        integrands = [1.0, cl.u[0], cl.phi, self.illposed_indicator(cl.I)]
         for fi in cl.f:
-            forms += [cl.phi * fi * dx, y * cl.phi * fi * dx, fi * dx]
-        self._scalar_forms = [fem.form(F) for F in forms]
+            integrands += [cl.phi * fi, y * cl.phi * fi, fi]
+        # mean_packing_fraction assembles the length (0) and phi (2) integrals one by one
+        self._scalar_forms = [fem.form(F) for F in (1.0 * dx(domain=self.msh), cl.u[0] * dx,
+                                                     cl.phi * dx)]
+        self._build_scalar_vector(integrands, dx)
         # vertex values of the profile fields
         self.V1 = fem.functionspace(self.msh, ("Lagrange", 1))
-        pts = self.V1.element.interpolation_points
         fields = {"v_x": cl.u[0], "P": cl.P, "tau": cl.tau_xy, "I": cl.I, "phi": cl.phi,
                   "rho_mix": cl.rho_mix}
         for name, fi in zip(self.cfg.names, cl.f, strict=True):
             fields[f"f_{name}"] = fi
         self.out_funcs = {n: fem.Function(self.V1, name=n) for n in fields}
-        self._exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, e in fields.items()}
+        self._build_profile_expression(fields)
         n_owned = self.V1.dofmap.index_map.size_local
         xi = self._x_ref_dofs = self.V1.tabulate_dof_coordinates()[:n_owned, 0] / self.h_ref
-        all_xi = self.comm.gather(xi, root=0)
+        all_xi = self.gather_owned(xi)
         self._n_owned = n_owned
         if self.comm.rank == 0:
             cat = np.concatenate(all_xi)
@@ -389,9 +400,73 @@ class ChuteModel(SteppedModelMixin):
             self.xi = cat[self._order]
         else:
             self._order, self.xi = None, None
-        # the top velocity dof for v_surface
+        # the top velocity dof for v_surface: the cell and point whose value it holds
         top = np.flatnonzero(np.isclose(xi, 1.0))
         self._top = int(top[0]) if top.size else -1
+        if self._top >= 0:
+            cell, point = divmod(int(self._prof_last[self._top]), self._prof_npts)
+            self._top_cell = self._prof_cells[cell: cell + 1]
+            self._top_point = point
+
+    def _build_scalar_vector(self, integrands: list, dx: ufl.Measure) -> None:
+        """The functionals int g_j dy of :meth:`scalars` as ONE linear form sum_j g_j v_j dx,
+        v a vector test function of the quadrature element of ``dx``: its vector holds every
+        quadrature-point term (weight, |J| and g_j), and summing them in order, cell by cell
+        and point by point, repeats what ``assemble_scalar`` of each g_j dx adds up (the same
+        numbers bit for bit; tests/test_diagnostics_paths.py)."""
+        n, deg = len(integrands), dx.metadata()["quadrature_degree"]
+        Q = fem.functionspace(self.msh, basix.ufl.quadrature_element(
+            self.msh.basix_cell(), value_shape=(n,), degree=deg))
+        v = ufl.TestFunction(Q)
+        self._scalar_vector = fem.form(sum(g * v[j] for j, g in enumerate(integrands)) * dx)
+        im = Q.dofmap.index_map
+        self._scalar_b = np.zeros((im.size_local + im.num_ghosts) * Q.dofmap.index_map_bs)
+        n_cells = self.msh.topology.index_map(self.msh.topology.dim).size_local
+        dm = np.asarray(Q.dofmap.list)[:n_cells]  # (owned cells, points), in assembly order
+        idx = (dm[:, :, None] * n + np.arange(n)).reshape(-1, n)
+        contiguous = np.array_equal(idx.ravel(), np.arange(idx.size))
+        self._scalar_idx = None if contiguous else idx
+        self._scalar_n, self._scalar_terms = n, idx.shape[0]
+
+    def _scalar_integrals(self) -> np.ndarray:
+        """The local (this rank's) integrals of :meth:`_build_scalar_vector`, in order."""
+        b, n = self._scalar_b, self._scalar_n
+        b[:] = 0.0
+        fem.assemble_vector(b, self._scalar_vector)
+        if self._scalar_idx is None:
+            terms = b[: self._scalar_terms * n].reshape(-1, n)
+        else:
+            terms = b[self._scalar_idx]
+        # cumsum adds in order (no pairwise summation): the running sum of assemble_scalar
+        return np.cumsum(terms, axis=0)[-1] if self._scalar_terms else np.zeros(n)
+
+    def _build_profile_expression(self, fields: dict) -> None:
+        """ONE Expression of every profile field at the V1 interpolation points, and for every
+        local V1 dof the (cell, point) value that ``Function.interpolate`` would leave in it
+        (the last local cell that holds the dof; the cells in index order, ghosts included)."""
+        pts = self.V1.element.interpolation_points
+        self._prof_names = list(fields)
+        self._prof_col = {n: j for j, n in enumerate(fields)}
+        self._prof_expr = fem.Expression(ufl.as_vector(list(fields.values())), pts,
+                                         comm=self.comm)
+        imap = self.msh.topology.index_map(self.msh.topology.dim)
+        self._prof_cells = np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32)
+        self._prof_npts = pts.shape[0]
+        dofs = np.asarray(self.V1.dofmap.list)[self._prof_cells].ravel()
+        im = self.V1.dofmap.index_map
+        last = np.full(im.size_local + im.num_ghosts, -1, dtype=np.int64)
+        np.maximum.at(last, dofs, np.arange(dofs.size))
+        if (last < 0).any():
+            raise RuntimeError("a V1 dof in no local cell")
+        self._prof_last = last
+        self._prof_buf = np.empty((self._prof_cells.size, self._prof_npts, len(fields)))
+
+    def _profile_values(self, owned: bool = False) -> np.ndarray:
+        """Every profile field at every local (or ``owned``) V1 dof of ``w_tmp``, shape
+        (dofs, fields): the values ``out_funcs[n].interpolate`` gives, from one evaluation."""
+        self._prof_expr.eval(self.msh, self._prof_cells, self._prof_buf)
+        src = self._prof_last[: self._n_owned] if owned else self._prof_last
+        return self._prof_buf.reshape(-1, len(self._prof_names))[src]
 
     def diagnostic_columns(self) -> list[str]:
         """The diagnostics.csv columns this model's :meth:`scalars` fills (besides t and the
@@ -402,8 +477,9 @@ class ChuteModel(SteppedModelMixin):
 
     def xdmf_fields(self) -> list[fem.Function]:
         """The output functions, evaluated on ``w_tmp`` (for XDMF frames)."""
-        for name, fn in self.out_funcs.items():
-            fn.interpolate(self._exprs[name])
+        vals = self._profile_values()
+        for j, fn in enumerate(self.out_funcs.values()):
+            fn.x.array[:] = vals[:, j]
         return list(self.out_funcs.values())
 
     def mean_packing_fraction(self, state: np.ndarray) -> float:
@@ -415,25 +491,45 @@ class ChuteModel(SteppedModelMixin):
         return float(glob[1] / glob[0])
 
     def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
-        """h, v_avg, v_surface, mean phi and for each species y_com and mean f (from ``w_tmp``)."""
+        """h, v_avg, v_surface, mean phi and for each species y_com and mean f (from ``w_tmp``).
+        Collective: one assembly, one Allreduce, and v_surface from the top cell alone."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        vals = np.array([fem.assemble_scalar(F) for F in self._scalar_forms], dtype=float)
+        vals = self._scalar_integrals()
         glob = np.empty_like(vals)
         self.comm.Allreduce(vals, glob, op=MPI.SUM)
         vals = glob
         length, vint, phiint, illposed = vals[:4]
         out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length,
                "illposed_fraction": illposed / length}
-        fem_v1 = self.out_funcs["v_x"]
-        fem_v1.interpolate(self._exprs["v_x"])
-        vs = fem_v1.x.array[self._top] if self._top >= 0 else -np.inf
-        out["v_surface"] = self.comm.allreduce(vs, op=MPI.MAX)
+        vs = float(self._surface_velocity()) if self._top >= 0 else -math.inf
+        # a Python float: mpi4py pickles a numpy scalar far more slowly (~50 us)
+        out["v_surface"] = vs if self.comm.size == 1 else self.comm.allreduce(vs, op=MPI.MAX)
         for i, name in enumerate(self.cfg.names):
             m0, m1, fint = vals[4 + 3 * i: 7 + 3 * i]
             out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
             out[f"mean_f_{name}"] = fint / length
         return out
+
+    def _surface_velocity(self) -> np.float64:
+        """v_x at the top vertex (owned here): the profile Expression on the top cell alone,
+        the value ``out_funcs["v_x"].interpolate`` would give there."""
+        vals = self._prof_expr.eval(self.msh, self._top_cell)
+        return vals[0, self._top_point, self._prof_col["v_x"]]
+
+    def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
+        """As :meth:`SteppedModelMixin.gather_fields` ({name: [owned values per rank]} on rank
+        0, None elsewhere, for the profile fields, all or ``fields``), from one evaluation of
+        every field and, on several ranks, one gather. ``funcs`` is not filled
+        (:meth:`xdmf_fields` fills ``out_funcs``)."""
+        names = self._prof_names if fields is None else [n for n in self._prof_names
+                                                          if n in fields]
+        cols = [self._prof_col[n] for n in names]
+        vals = self._profile_values(owned=True)
+        blocks = self.gather_owned(vals if len(cols) == vals.shape[1] else vals[:, cols])
+        if blocks is None:
+            return None
+        return {n: [blk[:, k] for blk in blocks] for k, n in enumerate(names)}
 
     def profiles(self, state: np.ndarray | None = None,
                  fields: list[str] | None = None) -> dict[str, np.ndarray] | None:

@@ -117,6 +117,9 @@ class ProfileStore:
         # most what came since the last flush (a resume recomputes it)
         self._fh = h5py.File(path, "a")
         self._buf: list = []
+        # the /spacetime datasets, opened once (a lookup by name costs ~0.2 ms)
+        st = self._fh["spacetime"]
+        self._st = {k: st[k] for k in ("t", "h", *(f"f_{n}" for n in names))}
 
     def close(self) -> None:
         """Flush and close the file."""
@@ -137,7 +140,7 @@ class ProfileStore:
 
     def _write_spacetime(self) -> None:
         """Append the queued rows to the /spacetime datasets."""
-        st = self._fh["spacetime"]
+        st = self._st
         n, k = st["t"].shape[0], len(self._buf)
         for ds in ("t", "h"):
             st[ds].resize(n + k, axis=0)
@@ -164,14 +167,28 @@ class ProfileStore:
 
 def _dataset(parent: h5py.Group, name: str, values: np.ndarray) -> None:
     """``parent.create_dataset(name, data=values)`` (contiguous, the array's dtype, missing
-    groups created) through h5py's low-level calls, about 4x faster for small arrays."""
+    groups created) through h5py's low-level calls, about 4x faster for small arrays (the
+    link property list and the file types are made once: a third of the time that is left)."""
     arr = np.ascontiguousarray(values)
-    lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
-    lcpl.set_create_intermediate_group(True)
-    ftype = h5py.h5t.py_create(arr.dtype)
+    ftype = _FILE_TYPES.get(arr.dtype)
+    if ftype is None:
+        ftype = _FILE_TYPES[arr.dtype] = h5py.h5t.py_create(arr.dtype)
     d = h5py.h5d.create(parent.id, name.encode(), ftype, h5py.h5s.create_simple(arr.shape),
-                        lcpl=lcpl)
+                        lcpl=_link_create())
     d.write(h5py.h5s.ALL, h5py.h5s.ALL, arr, mtype=ftype)
+
+
+_FILE_TYPES: dict[np.dtype, h5py.h5t.TypeID] = {}
+_LCPL: list[h5py.h5p.PropLCID] = []
+
+
+def _link_create() -> h5py.h5p.PropLCID:
+    """The link-creation property list that creates missing groups (made once)."""
+    if not _LCPL:
+        lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
+        lcpl.set_create_intermediate_group(True)
+        _LCPL.append(lcpl)
+    return _LCPL[0]
 
 
 def read_profiles(path: str | Path, kind: str = "raw") -> list[tuple[float, dict]]:

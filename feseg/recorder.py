@@ -105,8 +105,10 @@ def density_inversion(y: np.ndarray, f: np.ndarray,
     band that segregation builds under the light surface skin of a well-mixed start (1-3 d, ~10 %
     of the contrast) is not mistaken for the layer-scale inversion of a light-near-base start.
     """
-    rise = 0.25 * (y[-1] - y[0])
     m = masses @ f
+    if np.all(m[1:] <= m[:-1]):  # never rises with height (the common case): no inversion
+        return 0.0, float(y[0])
+    rise = 0.25 * (y[-1] - y[0])
     run_min = np.minimum.accumulate(m)
     below = np.searchsorted(y, y - rise, side="right") - 1
     excess = np.where(below >= 0, m - run_min[np.clip(below, 0, None)], 0.0)
@@ -196,7 +198,9 @@ class Recorder:
             if kind == "xdmf" and self.outdir is None:
                 continue
             if s is None or s.t != tk:
-                s = hist.polynomial(tk)
+                tt = time.perf_counter()
+                s = hist.polynomial(tk)  # for the outputs only: timed as output
+                self.stats.output_s += time.perf_counter() - tt
             self.emit(tk, kind, k, s.x, s.h)
 
     def emit(self, tk: float, kind: str, k: int, state: np.ndarray, hk: float) -> None:

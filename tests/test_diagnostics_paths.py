@@ -1,0 +1,94 @@
+"""The one-assembly diagnostics of :class:`feseg.chute.ChuteModel` equal the per-quantity ones.
+
+``scalars`` assembles every functional as one vector form, ``profiles``/``xdmf_fields`` evaluate
+every profile field with one Expression: the numbers must be the same, bit for bit, as one
+``assemble_scalar`` per functional and one ``Function.interpolate`` per field (the outputs of a
+run stay the same files). Marked ``mpi``: under ``mpiexec -n 2`` the partitioned assembly and
+the gather are compared too.
+"""
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+from helpers import run
+
+N_SPECIES = {
+    1: {"names": ["grain"], "density_ratios": [1.0], "composition": [1.0]},
+    2: {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0], "composition": [0.5, 0.5]},
+    3: {"names": ["a", "b", "c"], "density_ratios": [1.0, 1.5, 2.0],
+        "composition": [0.3, 0.3, 0.4]},
+}
+
+
+def _old_scalars(model) -> tuple[np.ndarray, float]:
+    """The functionals as before (one assemble_scalar each, summed over ranks) and v_surface
+    (v_x interpolated on V1, at the top vertex)."""
+    cl = model.closures(model.w_tmp)
+    dx = ufl.Measure("dx", domain=model.msh, metadata={"quadrature_degree": 3 * model.k + 2})
+    y = ufl.SpatialCoordinate(model.msh)[0]
+    forms = [1.0 * dx(domain=model.msh), cl.u[0] * dx, cl.phi * dx,
+             model.illposed_indicator(cl.I) * dx]
+    for fi in cl.f:
+        forms += [cl.phi * fi * dx, y * cl.phi * fi * dx, fi * dx]
+    loc = np.array([fem.assemble_scalar(fem.form(F)) for F in forms])
+    glob = np.empty_like(loc)
+    model.comm.Allreduce(loc, glob, op=MPI.SUM)
+    vx = fem.Function(model.V1)
+    vx.interpolate(fem.Expression(cl.u[0], model.V1.element.interpolation_points,
+                                  comm=model.comm))
+    vs = vx.x.array[model._top] if model._top >= 0 else -np.inf
+    return glob, model.comm.allreduce(vs, op=MPI.MAX)
+
+
+def _old_fields(model) -> dict[str, np.ndarray]:
+    """Each profile field interpolated on its own (every local dof)."""
+    cl = model.closures(model.w_tmp)
+    fields = {"v_x": cl.u[0], "P": cl.P, "tau": cl.tau_xy, "I": cl.I, "phi": cl.phi,
+              "rho_mix": cl.rho_mix}
+    for name, fi in zip(model.cfg.names, cl.f, strict=True):
+        fields[f"f_{name}"] = fi
+    out = {}
+    for n, e in fields.items():
+        fn = fem.Function(model.V1)
+        fn.interpolate(fem.Expression(e, model.V1.element.interpolation_points,
+                                      comm=model.comm))
+        out[n] = fn.x.array.copy()
+    return out
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_one_assembly_equals_one_form_each(n):
+    """scalars(), profiles() and xdmf_fields() on a developed (sheared, segregating) state and
+    on a rescaled one equal the per-quantity evaluations exactly."""
+    base = {"mixture": N_SPECIES[n], "output": {"progress_every_s": 0.0}}
+    res = run(base, numerics__t_end=60.0, numerics__cells=24, prefix=f"paths{n}_")
+    model = res.model
+    for state in (model.w.x.array.copy(), 1.01 * model.w.x.array):
+        model.w_tmp.x.array[:] = state
+        ref, vs = _old_scalars(model)
+        glob = np.empty_like(ref)
+        model.comm.Allreduce(model._scalar_integrals(), glob, op=MPI.SUM)
+        np.testing.assert_array_equal(glob, ref)
+        sc = model.scalars()
+        assert sc["v_surface"] == vs
+        assert sc["v_avg"] == ref[1] / ref[0] and sc["phi_avg"] == ref[2] / ref[0]
+        old = _old_fields(model)
+        for fn in model.xdmf_fields():
+            np.testing.assert_array_equal(fn.x.array, old[fn.name], err_msg=fn.name)
+        prof = model.profiles()
+        n_owned = model._n_owned
+        gathered = {k: model.comm.gather(v[:n_owned], root=0) for k, v in old.items()}
+        if model.comm.rank == 0:
+            assert list(prof) == [*old, "y"]
+            for k, v in gathered.items():
+                np.testing.assert_array_equal(prof[k], np.concatenate(v)[model._order],
+                                              err_msg=k)
+            f_only = model.profiles(fields=[f"f_{name}" for name in model.cfg.names])
+            assert list(f_only) == [f"f_{name}" for name in model.cfg.names] + ["y"]
+        else:
+            assert prof is None
+            model.profiles(fields=[f"f_{name}" for name in model.cfg.names])
