@@ -96,8 +96,10 @@ def prepare(cells: str, t0: float) -> Path:
     base = WORK / f"base_{cells}_{t0:g}"
     if (base / "checkpoint.h5").exists() and summary(base)["t"] >= t0 - 1e-9:
         return base
+    # feseg checkpoints after the first step at or past a multiple of checkpoint_every, if it
+    # ends before t_end: run on for 20 past t0 (steps are ~3-15 there)
     args = ["run", CONFIG, "--out", str(base), *mesh_sets(cells), *QUIET,
-            "--set", f"numerics.t_end={t0}", "--set", f"output.checkpoint_every={t0}"]
+            "--set", f"numerics.t_end={t0 + 20.0}", "--set", f"output.checkpoint_every={t0}"]
     print(f"[solvers_2d] preparing {base} ...", flush=True)
     _, proc = feseg(args, ranks=2)
     if proc.returncode:
@@ -110,13 +112,17 @@ def continue_run(base: Path, name: str, t1: float, sets: list[str], ranks: int) 
     d = WORK / name
     shutil.rmtree(d, ignore_errors=True)
     shutil.copytree(base, d)
-    s0 = summary(base)
+    import h5py
+
+    with h5py.File(base / "checkpoint.h5", "r") as fh:  # the counters where the resume starts
+        s0 = {k: int(fh.attrs[k]) for k in ("steps", "rejected", "newton_its", "linear_its")}
+        t_start = float(fh["hist_t"][0])
     wall, proc = feseg(["run", CONFIG, "--out", str(d), "--resume", *sets,
                         "--set", f"numerics.t_end={t1}", *QUIET], ranks)
     (WORK / f"{name}.log").write_text(proc.stdout + proc.stderr)
     s = summary(d)
     row = {"status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
-           "t_reached": s["t"], "ranks": ranks, "wall_s": round(wall, 2),
+           "t_start": t_start, "t_reached": s["t"], "ranks": ranks, "wall_s": round(wall, 2),
            "setup_jit_s": round(s["setup_jit_s"], 2), "solve_s": round(s["solve_s"], 2)}
     for k in ("steps", "rejected", "newton_its", "linear_its"):
         row[k] = s[k] - s0[k]
@@ -268,7 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("study", choices=["overturn", "dofs", "scaling"])
     ap.add_argument("--cells", default="48x40")
     ap.add_argument("--t0", type=float, default=300.0)
-    ap.add_argument("--window", type=float, default=20.0)
+    ap.add_argument("--window", type=float, default=30.0,
+                    help="continue from the checkpoint (just past t0) to t0 + window")
     ap.add_argument("--only", default="", help="overturn: comma-separated variants")
     ap.add_argument("--meshes", default="24,48,96,136,192")
     args = ap.parse_args(argv)

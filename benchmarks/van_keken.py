@@ -119,7 +119,7 @@ def default_interface_width(cells: int) -> float:
 def config(case: str, cells: int, *, interface_width: float | None = None,
            f_atol: float = 1e-3,
            t_end: float | None = None, every: float | None = None,
-           jacobian_lag: int = 5) -> Config:
+           jacobian_lag: int = 5, stabilisation: str = "supg") -> Config:
     """The feseg configuration of case ``case`` on cells x cells Q2 cells.
 
     ``chute.theta_deg`` stays at its default: the Newtonian closures take their own (vertical)
@@ -137,7 +137,7 @@ def config(case: str, cells: int, *, interface_width: float | None = None,
                                         if interface_width is None else interface_width),
                     "perturbation": {"amplitude": AMPLITUDE, "mode": 1}},
         "numerics": {"cells": cells, "cells_z": cells, "layer_height": "fixed",
-                     "stabilisation": "supg", "t_end": t_end or T_END[case], "dt": 0.01,
+                     "stabilisation": stabilisation, "t_end": t_end or T_END[case], "dt": 0.01,
                      "dt_min": 1e-8, "dt_max": t_ref / 50, "f_atol": f_atol,
                      "v_rtol": 1e-3, "bounds_tolerance": 0.5,
                      "jacobian_lag": jacobian_lag, "jacobian_lag_persists": jacobian_lag > 1},
@@ -193,18 +193,18 @@ def run_case(case: str, cells: int, *, comm: MPI.Comm = MPI.COMM_WORLD,
              gravity: float = GRAVITY, interface_width: float | None = None,
              f_atol: float = 1e-3, t_end: float | None = None, jacobian_lag: int = 5,
              bounded: bool = True, diffusivity: float = 0.0,
-             series: Path | None = None) -> dict:
+             stabilisation: str = "supg", series: Path | None = None) -> dict:
     """One run: the measured numbers, their errors against the published ones, and the cost.
     ``series``: also write the (t, v_rms, f_min, f_max) rows to this CSV."""
     cfg = config(case, cells, interface_width=interface_width, f_atol=f_atol, t_end=t_end,
-                 jacobian_lag=jacobian_lag)
+                 jacobian_lag=jacobian_lag, stabilisation=stabilisation)
     model = functools.partial(CrossSectionModel, physics=physics(case, gravity, bounded,
                                                                        diffusivity))
     row: dict = {"case": case, "cells": f"{cells}x{cells}", "ranks": comm.size,
                  "gravity": gravity, "interface_width": cfg["mixture.interface_width"],
                  "f_atol": f_atol,
                  "jacobian_lag": jacobian_lag, "bounded_viscosity": bounded,
-                 "diffusivity": diffusivity,
+                 "diffusivity": diffusivity, "stabilisation": stabilisation,
                  "inertia_Re": inertia_number(case, gravity)}
     t0 = time.perf_counter()
     try:
@@ -262,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="end time (default: per case, past the first peak)")
     ap.add_argument("--diffusivity", type=float, default=0.0,
                     help="a numerical diffusivity D of the composition (default 0)")
+    ap.add_argument("--stabilisation", default="supg",
+                    help="numerics.stabilisation: supg, none or entropy-viscosity")
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--fresh", action="store_true", help="overwrite the CSV instead of appending")
     args = ap.parse_args(argv)
@@ -279,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             row = run_case(case, n, comm=comm, gravity=args.gravity,
                            interface_width=args.interface_width, f_atol=args.f_atol,
                            jacobian_lag=args.jacobian_lag, t_end=args.t_end,
-                           diffusivity=args.diffusivity)
+                           diffusivity=args.diffusivity, stabilisation=args.stabilisation)
             row.update(command=command.strip(), machine=_machine())
             rows.append(row)
             if comm.rank == 0:

@@ -44,6 +44,7 @@ from dolfinx import fem, mesh
 
 from feseg import initial, rheology
 from feseg.chute import SteppedModelMixin, newton_options, reason_name
+from feseg.entropy_viscosity import EntropyViscosity
 from feseg.linear_solvers import attach_splits, ksp_options
 from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
 from feseg.params import Config
@@ -124,6 +125,8 @@ class CrossSectionModel(SteppedModelMixin):
         qdeg = nu["quadrature_degree"] or 3 * k + 2
         self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": qdeg})
         self.stabilised = cfg["numerics.stabilisation"] in ("auto", "supg")
+        self.ev = (EntropyViscosity(self) if cfg["numerics.stabilisation"] ==
+                   "entropy-viscosity" else None)
         self.F = self._residual()
         if source is not None:
             self.F += source(self, ufl.TestFunctions(self.W))
@@ -157,7 +160,20 @@ class CrossSectionModel(SteppedModelMixin):
                for i in range(self.N - 1)]
         h = ufl.CellDiameter(self.msh) / self.k
         rate = 2.0 * a0 if self.stabilised else None
-        return self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
+        F = self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
+        if self.ev is not None:
+            F += self.ev.term([ufl.grad(fi) for fi in cl["f"][: self.N - 1]], tests.grad_w_f,
+                              self.dx)
+        return F
+
+    def begin_attempt(self, hist: object) -> None:
+        """Before each step attempt: the entropy viscosity from the last two accepted states
+        (:mod:`feseg.entropy_viscosity`); nothing without it."""
+        if self.ev is None:
+            return
+        st = hist.states
+        prev = st[1] if len(st) > 1 else None
+        self.ev.update(st[0].x, prev.x if prev else None, st[0].t - prev.t if prev else None)
 
     def _boundary_conditions(self, top: np.ndarray) -> list[fem.DirichletBC]:
         """No slip at the base, u_y = 0 on the lid (u = 0 for a no-slip lid), u_z = 0 on

@@ -39,7 +39,7 @@ from feseg.forms import (
     species_residual,
     supg_residual,
 )
-from feseg.params import Config
+from feseg.params import Config, warn_low_pressure_floor
 
 VELOCITY_AXES = ("x", "y", "z")
 
@@ -146,6 +146,10 @@ class GranularMixture(Mixture):
         tau = mu(I) P D / (gdot / 2),  sigma = -p (I + beta e_y e_y) + tau,
         beta = a tan(theta) / (1 - a tan(theta)),  D_f = b gdot d^2.
     """
+
+    def __init__(self, msh: mesh.Mesh, cfg: Config, mesh_axes: Sequence[str]):
+        super().__init__(msh, cfg, mesh_axes)
+        warn_low_pressure_floor(cfg)
 
     def constitutive(self, cl: dict) -> dict:
         """mu(I) stress with the anisotropic normal stress (see the class docstring)."""

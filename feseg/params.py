@@ -111,7 +111,7 @@ _CHOICES = {
     "rheology.regularisation": ("none", "barker-gray-2017"),
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
-    "numerics.stabilisation": ("auto", "none", "supg"),
+    "numerics.stabilisation": ("auto", "none", "supg", "entropy-viscosity"),
     # feseg.linear_solvers.SOLVERS (params imports no PETSc)
     "numerics.linear_solver": ("auto", "mumps", "superlu_dist", "petsc", "schur-lu",
                                "schur-gamg"),
@@ -242,7 +242,6 @@ def validate(raw: dict) -> Config:
     _validate_handoff(merged)
     cfg = Config(merged)
     _check_steady_flow_exists(cfg)
-    _warn_low_pressure_floor(merged)
     return cfg
 
 
@@ -251,17 +250,18 @@ def validate(raw: dict) -> Config:
 SECTION_PRESSURE_MIN = 0.5
 
 
-def _warn_low_pressure_floor(merged: dict) -> None:
-    """Warn when an overturning cross-section keeps a lid floor p_min < 0.5: the lid carries
-    tension there, and with a small floor the Newton solves fail in the overturn."""
-    pm = merged["rheology"]["pressure_min"]
-    if (merged["domain"]["kind"] == "cross-section" and pm < SECTION_PRESSURE_MIN
-            and merged["mixture"].get("initial") == "light-near-base"):
+def warn_low_pressure_floor(cfg: Config) -> None:
+    """Warn when a granular light-near-base cross-section keeps a lid floor p_min < 0.5: the
+    lid carries tension in its overturn, and with a small floor the Newton solves fail there
+    (called by :class:`feseg.mixture_flow.GranularMixture`)."""
+    pm = cfg["rheology.pressure_min"]
+    if (cfg["domain.kind"] == "cross-section" and pm < SECTION_PRESSURE_MIN
+            and cfg["mixture.initial"] == "light-near-base"):
         warnings.warn(f"rheology.pressure_min = {pm:g} in a light-near-base cross-section: the "
                       "lid carries tension in the overturn and the Newton solves fail with "
                       f"p_min < {SECTION_PRESSURE_MIN:g} (docs/stability-2d.md, section 4); "
                       f"set rheology.pressure_min = {SECTION_PRESSURE_MIN:g} or more",
-                      stacklevel=3)
+                      stacklevel=2)
 
 
 def _merge(raw: dict) -> dict[str, dict[str, Any]]:
