@@ -9,21 +9,22 @@ Three studies on the binary light-near-base demo case
   continues the same run through the overturn, t = T0 to T0 + WINDOW, from one checkpoint at T0
   (``feseg run --resume``). Reported: steps, rejections, Newton and Krylov iterations, solve time,
   and the y_com at the end against the MUMPS run (so a wrong solve shows);
-* ``dofs``: the cost of one Newton iteration's parts against the number of unknowns, from 5k to
-  about 500k (24 x 20 to 192 x 160 cells): residual assembly, Jacobian assembly (with the
-  periodic reduction), LU factorisation and the triangular solves, for MUMPS and SuperLU_dist,
-  and the peak memory (on the Bagnold start; a direct solver's cost does not depend on the
-  state);
-* ``scaling``: the ``overturn`` window on 1 and 2 ranks (strong scaling, parallel efficiency
-  E = T_1 / (2 T_2)), and a box twice as wide (W = 40, 96 cells in z) on 2 ranks against the demo
-  box on 1 rank (weak scaling), each a fresh ``feseg run`` process; memory per rank from
-  ``getrusage``.
+* ``dofs``: the cost of one Newton iteration's parts against the number of unknowns, from 8k to
+  about 530k (24 x 20 to 192 x 160 cells): residual assembly, Jacobian assembly (with the
+  periodic reduction), LU factorisation and the triangular solves, for MUMPS (and SuperLU_dist
+  up to 96 x 80), and the peak memory (on the Bagnold start; a direct solver's cost does not
+  depend on the state);
+* ``scaling``: the demo box from the start to t = 20 on 1 and 2 ranks (strong scaling, parallel
+  efficiency E = T_1 / (2 T_2)), and a box twice as wide (W = 40, twice the cells in z) on 2
+  ranks against the demo box on 1 rank (weak scaling, E = T_1 / T_2), each a fresh
+  ``feseg run`` process; the peak memory of the largest rank from ``getrusage``. Run it on a
+  quiet machine: 2 ranks need 2 free cores.
 
 Usage::
 
     python -m benchmarks.solvers_2d overturn [--cells 48x40] [--t0 300] [--window 20]
     python -m benchmarks.solvers_2d dofs [--meshes 24,48,96,136,192]
-    python -m benchmarks.solvers_2d scaling [--cells 48x40]
+    python -m benchmarks.solvers_2d scaling [--cells 48x40] [--t-end 20]
 
 Each writes ``benchmarks/results/solvers_2d_<study>.csv`` with its command, the machine and the
 load average in the header. The machine is shared: times within one study ran back to back.
@@ -70,11 +71,16 @@ def mesh_sets(cells: str) -> list[str]:
     return ["--set", f"numerics.cells={ny}", "--set", f"numerics.cells_z={nz}"]
 
 
-def feseg(args: list[str], ranks: int = 1) -> tuple[float, subprocess.CompletedProcess]:
-    """Run ``feseg`` as a fresh process (under mpiexec for ranks > 1); (wall s, process)."""
+def feseg(args: list[str], ranks: int = 1,
+          timed: bool = False) -> tuple[float, subprocess.CompletedProcess]:
+    """Run ``feseg`` as a fresh process (under mpiexec for ranks > 1); (wall s, process).
+    ``timed``: under GNU time, which prints the largest process's peak RSS (KiB) as the last
+    stderr line ``peak_kib=...`` (for mpiexec: the largest rank)."""
     cmd = [PY, "-m", "feseg.cli", *args]
     if ranks > 1:
         cmd = [MPIEXEC, "-n", str(ranks), *cmd]
+    if timed:
+        cmd = ["/usr/bin/time", "-f", "peak_kib=%M", *cmd]
     tic = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     return time.perf_counter() - tic, proc
@@ -153,47 +159,50 @@ def study_overturn(cells: str, t0: float, window: float, only: list[str]) -> lis
     return rows
 
 
-def study_scaling(cells: str, t0: float, window: float) -> list[dict]:
-    """Strong scaling (1 and 2 ranks through the overturn window) and weak scaling (twice the
-    width on 2 ranks against the demo width on 1 rank, from the start to t = 20)."""
-    base = prepare(cells, t0)
+def study_scaling(cells: str, t_end: float) -> list[dict]:
+    """Strong scaling (the demo box on 1 and 2 ranks) and weak scaling (a box twice as wide,
+    twice the cells in z, on 2 ranks against the demo box on 1 rank), each from the start to
+    t_end as a fresh process, with the largest rank's peak memory."""
     rows = []
     ny, nz = (int(x) for x in cells.split("x"))
-    for ranks in (1, 2):
-        r = continue_run(base, f"strong_{cells}_{ranks}", t0 + window, mesh_sets(cells), ranks)
-        rows.append({"study": "strong", "cells": cells, "width": 20.0, **r})
-        print(rows[-1], flush=True)
-    for ranks, width, cz in ((1, 20.0, nz), (2, 40.0, 2 * nz)):
-        d = WORK / f"weak_{ranks}"
+    for study, ranks, width, cz in (("strong+weak", 1, 20.0, nz), ("strong", 2, 20.0, nz),
+                                     ("weak", 2, 40.0, 2 * nz)):
+        d = WORK / f"scaling_{ny}x{cz}_{ranks}"
         shutil.rmtree(d, ignore_errors=True)
         args = ["run", CONFIG, "--out", str(d), "--set", f"numerics.cells={ny}",
                 "--set", f"numerics.cells_z={cz}", "--set", f"domain.width={width}",
-                "--set", "numerics.t_end=20.0", "--set", "output.checkpoint_every=1e9", *QUIET]
-        wall, proc = feseg(args, ranks)
+                "--set", f"numerics.t_end={t_end}", "--set", "output.checkpoint_every=1e9",
+                *QUIET]
+        wall, proc = feseg(args, ranks, timed=True)
+        peak = [ln for ln in proc.stderr.splitlines() if ln.startswith("peak_kib=")]
+        peak_mib = round(int(peak[-1].split("=")[1]) / 1024, 1) if peak else float("nan")
         s = summary(d)
-        rows.append({"study": "weak", "cells": f"{ny}x{cz}", "width": width, "ranks": ranks,
+        rows.append({"study": study, "cells": f"{ny}x{cz}", "width": width, "ranks": ranks,
                      "status": "ok" if proc.returncode == 0 else f"exit {proc.returncode}",
                      "t_reached": s["t"], "wall_s": round(wall, 2),
                      "setup_jit_s": round(s["setup_jit_s"], 2),
                      "solve_s": round(s["solve_s"], 2), "steps": s["steps"],
-                     "newton_its": s["newton_its"]})
+                     "newton_its": s["newton_its"],
+                     "peak_rank_mib": peak_mib})
         print(rows[-1], flush=True)
-    for study in ("strong", "weak"):
-        sel = {r["ranks"]: r for r in rows if r["study"] == study and r["status"] == "ok"}
-        if 1 in sel and 2 in sel:
-            k = 2.0 if study == "strong" else 1.0
-            for r in sel.values():
-                r["efficiency"] = round(sel[1]["solve_s"] / (k * sel[2]["solve_s"])
-                                        if study == "strong" else
-                                        sel[1]["solve_s"] / sel[2]["solve_s"], 3)
+    one, two, wide = rows
+    if all(r["status"] == "ok" for r in rows):
+        one["note"] = "the 1-rank reference of both"
+        two["efficiency"] = round(one["solve_s"] / (2 * two["solve_s"]), 3)
+        wide["efficiency"] = round(one["solve_s"] / wide["solve_s"], 3)
     return rows
 
 
-def study_dofs(meshes: list[int], repeats: int = 3) -> list[dict]:
-    """Per-Newton-iteration parts against the unknowns, each mesh in a fresh process."""
-    rows = []
+def study_dofs(meshes: list[int], repeats: int = 3, argv: list[str] | None = None,
+               packages: tuple[str, ...] = ("mumps", "superlu_dist"),
+               max_superlu: int = 96) -> list[dict]:
+    """Per-Newton-iteration parts against the unknowns, each mesh in a fresh process (the CSV
+    is rewritten after every row, so a stopped study keeps what it measured)."""
+    rows: list[dict] = []
     for ny in meshes:
-        for pkg in ("mumps", "superlu_dist"):
+        for pkg in packages:
+            if pkg == "superlu_dist" and ny > max_superlu:
+                continue  # 3x MUMPS's time and memory: not worth the machine's time above that
             cmd = [PY, "-m", "benchmarks.solvers_2d", "_dofs_worker", str(ny), pkg, str(repeats)]
             proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
             if proc.returncode:
@@ -202,6 +211,7 @@ def study_dofs(meshes: list[int], repeats: int = 3) -> list[dict]:
             else:
                 rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
             print(rows[-1], flush=True)
+            write("dofs", rows, argv or [])
     return rows
 
 
@@ -227,9 +237,10 @@ def dofs_worker(ny: int, pkg: str, repeats: int) -> dict:
     m.set_initial_state(cfg)
     setup = time.perf_counter() - tic
     PETSc.Log.begin()
+    # PCSetUp is the LU factorisation (symbolic and numeric) of every package: MUMPS logs
+    # MatLUFactorNum, SuperLU_dist does not
     events = {"residual": "SNESFunctionEval", "jacobian": "SNESJacobianEval",
-              "factor_symbolic": "MatLUFactorSym", "factor": "MatLUFactorNum",
-              "solve": "MatSolve"}
+              "factor": "PCSetUp", "solve": "MatSolve"}
     best = {k: float("inf") for k in events}
     for _ in range(repeats):
         before = {k: PETSc.Log.Event(e).getPerfInfo()["time"] for k, e in events.items()}
@@ -278,15 +289,17 @@ def main(argv: list[str] | None = None) -> int:
                     help="continue from the checkpoint (just past t0) to t0 + window")
     ap.add_argument("--only", default="", help="overturn: comma-separated variants")
     ap.add_argument("--meshes", default="24,48,96,136,192")
+    ap.add_argument("--t-end", type=float, default=20.0, help="scaling: runs from the start")
+    ap.add_argument("--repeats", type=int, default=2, help="dofs: iterations timed per mesh")
     args = ap.parse_args(argv)
     WORK.mkdir(parents=True, exist_ok=True)
     if args.study == "overturn":
         rows = study_overturn(args.cells, args.t0, args.window,
                               [v for v in args.only.split(",") if v])
     elif args.study == "scaling":
-        rows = study_scaling(args.cells, args.t0, args.window)
+        rows = study_scaling(args.cells, args.t_end)
     else:
-        rows = study_dofs([int(x) for x in args.meshes.split(",")])
+        rows = study_dofs([int(x) for x in args.meshes.split(",")], args.repeats, argv=argv)
     write(args.study, rows, argv)
     return 0 if all(r.get("status") == "ok" for r in rows) else 1
 

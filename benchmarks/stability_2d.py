@@ -304,9 +304,11 @@ def study_peclet(t_end: float) -> list[dict]:
 
 
 # ------------------------------------------------------------------------------ 3. dt
-def study_dt(t0: float, t1: float, dts: list[float], work: Path) -> list[dict]:
+def study_dt(t0: float, t1: float, dts: list[float], work: Path,
+             extra: dict | None = None) -> list[dict]:
     """Fixed dt BDF1/BDF2 through the overturn from the adaptive state at t0 to t1, against
-    the adaptive run (which also gives the dt the controller picks)."""
+    the adaptive run (which also gives the dt the controller picks); ``extra``: dotted
+    overrides of every run (e.g. a coarser mesh for the guard test)."""
     import shutil
 
     from benchmarks.instrument import restart_with_fixed_dt
@@ -314,7 +316,8 @@ def study_dt(t0: float, t1: float, dts: list[float], work: Path) -> list[dict]:
     if not t0 < t1 < 2 * t0:
         raise ValueError("the fixed-dt window needs t0 < t1 < 2 t0 (one checkpoint, at t0)")
     work.mkdir(parents=True, exist_ok=True)
-    over = {"numerics.t_end": t1, "output.every": 5.0, "output.checkpoint_every": t0}
+    over = {"numerics.t_end": t1, "output.every": 5.0, "output.checkpoint_every": t0,
+            **(extra or {})}
     ref_dir = work / "adaptive"
     ref = recorded_section_run(over, prefix="s2d_dt_ad_", outdir=ref_dir)
     out = []

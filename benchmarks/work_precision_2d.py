@@ -8,7 +8,8 @@ Three observables, each against the finest run (``ref``):
 * ``sigma_1``: the growth rate of the heavy species' mode-1 amplitude, the least-squares slope
   of ln amp_heavy_1(t) over the diagnostics rows in t in [150, 240] (the linear phase of the
   demo: ln A is straight there to 1 %, docs/instability-2d.md);
-* ``ycom_light@500``, ``ycom_heavy@500``: the centres of mass at t = 500 (d);
+* ``ycom_light@450``, ``ycom_heavy@450``: the centres of mass at t = 450 (d; the 72 x 60
+  reference run stops at t = 464, when f leaves [0, 1] by 5e-3 under the lid);
 * ``t_cross``: the time at which y_com,light - y_com,heavy changes sign (linear interpolation).
 
 Cost is the feseg-reported solve time (``run_summary.json``: ``solve_s``) and, apart, the set-up
@@ -18,8 +19,8 @@ Jacobian reused for 3 iterations and across steps):
 
 * the mesh: 12 x 10, 24 x 20, 36 x 30, 48 x 40 (the demo), 72 x 60 (the reference);
 * the degree: 3 (Q3/Q2/Q3) on 16 x 14 (about the dofs of Q2 on 24 x 20) and 24 x 20;
-* the quadrature degree of the cell integrals: 6 and 4 (default 8 = 3k + 2) on 48 x 40, 4 on
-  24 x 20;
+* the quadrature degree of the cell integrals: 6 and 4 (default 8 = 3k + 2) on 24 x 20 and
+  48 x 40;
 * the stabilisation: Galerkin (``none``) against SUPG on 24 x 20 and 48 x 40;
 * the time tolerances: 1e-2 and 1e-4 on 24 x 20 and 48 x 40;
 * the integrator: BDF1 on 24 x 20 and 48 x 40.
@@ -59,6 +60,9 @@ PNG = ROOT / "docs/work-precision-2d.png"
 RUNS = Path(os.environ.get("FESEG_WP2D_RUNS", "/tmp/feseg_wp2d"))
 T_END = 520.0
 FIT = (150.0, 240.0)
+#: y_com is compared here: the 72 x 60 reference stops at t = 464 (f leaves [0, 1] by 5e-3 at
+#: the lid, the thin pure-light layer of docs/instability-2d.md section 6)
+T_YCOM = 450.0
 
 #: name -> overrides of the demo config (``--set`` syntax)
 VARIANTS: dict[str, dict[str, object]] = {  # in the order they run (cheap first)
@@ -66,6 +70,7 @@ VARIANTS: dict[str, dict[str, object]] = {  # in the order they run (cheap first
     "m48": {},
     "m36": {"numerics.cells": 36, "numerics.cells_z": 30},
     "m24_quad4": {"numerics.cells": 24, "numerics.cells_z": 20, "numerics.quadrature_degree": 4},
+    "m24_quad6": {"numerics.cells": 24, "numerics.cells_z": 20, "numerics.quadrature_degree": 6},
     "m24_tol1e-2": {"numerics.cells": 24, "numerics.cells_z": 20,
                     "numerics.v_rtol": 1e-2, "numerics.f_atol": 1e-2},
     "m24_tol1e-4": {"numerics.cells": 24, "numerics.cells_z": 20,
@@ -114,7 +119,8 @@ def crossing(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def observables(outdir: Path) -> dict[str, float]:
-    """sigma_1 (slope of ln amp_heavy_1 on FIT), y_com at 500 and t_cross of one run."""
+    """sigma_1 (slope of ln amp_heavy_1 on FIT), y_com at T_YCOM and t_cross of one run (the
+    ones its diagnostics reach)."""
     with open(outdir / "diagnostics.csv") as fh:
         rows = list(csv.DictReader(fh))
     col = {k: np.array([float(r[k]) for r in rows]) for k in
@@ -126,8 +132,9 @@ def observables(outdir: Path) -> dict[str, float]:
     slope = np.polyfit(t[sel], np.log(col["amp_heavy_1"][sel]), 1)[0]
     out = {"sigma_1": float(slope),
            "t_cross": crossing(t, col["ycom_light"], col["ycom_heavy"])}
-    for s in ("light", "heavy"):
-        out[f"ycom_{s}@500"] = float(np.interp(500.0, t, col[f"ycom_{s}"]))
+    if t[-1] >= T_YCOM - 1e-9:
+        for s in ("light", "heavy"):
+            out[f"ycom_{s}@450"] = float(np.interp(T_YCOM, t, col[f"ycom_{s}"]))
     return out
 
 
@@ -149,7 +156,7 @@ def run_one(name: str, ranks: int) -> dict:
         row.update(t_reached=s["t"], steps=s["steps"], rejected=s["rejected"],
                    newton_its=s["newton_its"], setup_jit_s=round(s["setup_jit_s"], 2),
                    solve_s=round(s["solve_s"], 2), output_s=round(s["output_s"], 2))
-    if row["status"] == "ok":
+    if row.get("t_reached", 0.0) >= FIT[1]:
         row.update(observables(RUNS / name))
     _describe(row, name, ranks)
     print(f"[wp2d] {name}: " + ", ".join(f"{k}={v}" for k, v in row.items()
@@ -166,7 +173,7 @@ def collect(name: str, ranks: int) -> dict:
                  "t_reached": summ["t"], "steps": summ["steps"], "rejected": summ["rejected"],
                  "newton_its": summ["newton_its"], "setup_jit_s": round(summ["setup_jit_s"], 2),
                  "solve_s": round(summ["solve_s"], 2), "output_s": round(summ["output_s"], 2)}
-    if row["status"] == "ok":
+    if row["t_reached"] >= FIT[1]:
         row.update(observables(RUNS / name))
     return _describe(row, name, ranks)
 
@@ -185,6 +192,19 @@ def _describe(row: dict, name: str, ranks: int) -> dict:
     return row
 
 
+def unknowns(ny: int, nz: int, k: int) -> int:
+    """Unknowns of the periodic Q_k (u, 3 components) / Q_{k-1} (p) / Q_k (f) section plus the
+    lid multiplier: (k ny + 1) k nz nodes per Q_k field (z periodic)."""
+    nodes = lambda q: (q * ny + 1) * q * nz
+    return 4 * nodes(k) + nodes(k - 1) + 1
+
+
+def work(row: dict) -> float:
+    """The load-free cost measure of a run: Newton iterations x unknowns (10^6)."""
+    n = unknowns(int(row["cells"]), int(row["cells_z"]), int(row["degree"]))
+    return float(row["newton_its"]) * n / 1e6
+
+
 def read_rows() -> list[dict]:
     """The CSV's rows (numbers as floats where they parse)."""
     if not CSV.exists():
@@ -201,23 +221,38 @@ def read_rows() -> list[dict]:
 
 
 FIELDS = ["name", "status", "cells", "cells_z", "degree", "quadrature", "stabilisation", "tol",
-          "integrator", "ranks", "t_reached", "steps", "rejected", "newton_its", "setup_jit_s",
-          "solve_s", "output_s", "wall_s", "load_at_start", "sigma_1", "ycom_light@500",
-          "ycom_heavy@500", "t_cross", "err_sigma_1", "err_ycom@500", "err_t_cross", "machine",
+          "integrator", "ranks", "unknowns", "t_reached", "steps", "rejected", "newton_its",
+          "work_Mdof_its", "setup_jit_s",
+          "solve_s", "output_s", "wall_s", "load_at_start", "sigma_1", "ycom_light@450",
+          "ycom_heavy@450", "t_cross", "err_sigma_1", "err_ycom@450", "err_t_cross", "machine",
           "command"]
 
 
 def add_errors(rows: list[dict]) -> None:
-    """Errors against the ``ref`` row: relative for sigma_1, in d for y_com (max of the two
-    species), in time units for t_cross."""
-    ref = next((r for r in rows if r["name"] == "ref" and r["status"] == "ok"), None)
+    """Refresh each row's observables from its run folder (when it is there), then the errors
+    against the ``ref`` row: relative for sigma_1, in d for y_com (max of the two species), in
+    time units for t_cross. A run that stopped early keeps the observables it reached."""
     for r in rows:
-        if ref is None or r["status"] != "ok":
+        diag = RUNS / r["name"] / "diagnostics.csv"
+        if diag.exists() and isinstance(r.get("t_reached"), float) and r["t_reached"] >= FIT[1]:
+            r.update(observables(RUNS / r["name"]))
+    for r in rows:
+        if isinstance(r.get("newton_its"), float | int):
+            r["unknowns"] = unknowns(int(r["cells"]), int(r["cells_z"]), int(r["degree"]))
+            r["work_Mdof_its"] = work(r)
+    ref = next((r for r in rows if r["name"] == "ref"), {})
+    for r in rows:
+        if r["name"] == "ref":
             continue
-        r["err_sigma_1"] = abs(r["sigma_1"] / ref["sigma_1"] - 1.0)
-        r["err_ycom@500"] = max(abs(r[f"ycom_{s}@500"] - ref[f"ycom_{s}@500"])
-                                for s in ("light", "heavy"))
-        r["err_t_cross"] = abs(r["t_cross"] - ref["t_cross"])
+        if isinstance(r.get("sigma_1"), float) and isinstance(ref.get("sigma_1"), float):
+            r["err_sigma_1"] = abs(r["sigma_1"] / ref["sigma_1"] - 1.0)
+        if all(isinstance(x.get(f"ycom_{s}@450"), float) for x in (r, ref)
+               for s in ("light", "heavy")):
+            r["err_ycom@450"] = max(abs(r[f"ycom_{s}@450"] - ref[f"ycom_{s}@450"])
+                                    for s in ("light", "heavy"))
+        if all(isinstance(x.get("t_cross"), float) and np.isfinite(x["t_cross"])
+               for x in (r, ref)):
+            r["err_t_cross"] = abs(r["t_cross"] - ref["t_cross"])
 
 
 def write_rows(rows: list[dict], argv: list[str]) -> None:
@@ -253,31 +288,31 @@ def plot(rows: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [r for r in rows if r["status"] == "ok" and r["name"] != "ref"
-          and isinstance(r.get("err_sigma_1"), float)]
+    ok = [r for r in rows if r["name"] != "ref" and isinstance(r.get("work_Mdof_its"), float)]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.4))
     marks = dict(zip(["mesh (Q2/Q1/Q2, SUPG, BDF2 1e-3)", "degree 3", "quadrature degree",
                       "Galerkin", "time tolerance", "BDF1"], "osPD^v", strict=True))
     keys = (("err_sigma_1", "relative error of the mode-1 growth rate"),
-            ("err_ycom@500", "|y_com - y_com,ref| at t = 500 (d)"),
+            ("err_ycom@450", "|y_com - y_com,ref| at t = 450 (d)"),
             ("err_t_cross", "|t_cross - t_cross,ref|"))
     for ax, (key, label) in zip(axes, keys, strict=True):
         for fam, m in marks.items():
-            sel = [r for r in ok if family(r["name"]) == fam]
+            sel = [r for r in ok if family(r["name"]) == fam and isinstance(r.get(key), float)]
             if not sel:
                 continue
-            x = [r["solve_s"] for r in sel]
+            x = [r["work_Mdof_its"] for r in sel]
             y = [max(r[key], 1e-8) for r in sel]
             ax.loglog(x, y, m + ("-" if fam.startswith("mesh") else ""), label=fam)
             for r, xi, yi in zip(sel, x, y, strict=True):
-                ax.annotate(r["name"], (xi, yi), fontsize=7, xytext=(3, 3),
+                stop = "" if r["status"] == "ok" else f" (stops t={r['t_reached']:.0f})"
+                ax.annotate(r["name"] + stop, (xi, yi), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
-        ax.set_xlabel("solve time (s, 1 rank; JIT apart)")
+        ax.set_xlabel("work: Newton iterations x unknowns (10^6)")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("2D binary light-near-base cross-section: error against cost "
-                 "(reference 72 x 60 cells)")
+    fig.suptitle("2D binary light-near-base cross-section: error against work (reference "
+                 "72 x 60 cells at the default time tolerance 1e-3: mesh errors only)")
     fig.tight_layout()
     PNG.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(PNG, dpi=120)

@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -66,6 +67,21 @@ STEADY_RTOL = 1.0e-3
 def paper_t_end(t_paper: float) -> float:
     """The paper's horizon, or :data:`T_FAST` under CI."""
     return min(t_paper, T_FAST) if FAST else t_paper
+
+
+def parallel_safe(comm) -> None:
+    """Make an uncaught exception on one rank (a failed check on rank 0) abort every rank of a
+    demo run under ``mpiexec``, instead of leaving the others in a collective for ever."""
+    if comm.size == 1:
+        return
+    hook = sys.excepthook
+
+    def abort(*exc):
+        hook(*exc)
+        sys.stderr.flush()
+        comm.Abort(1)
+
+    sys.excepthook = abort
 
 
 def output_root(demo: str) -> Path:

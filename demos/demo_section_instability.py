@@ -64,6 +64,7 @@ from feseg.run import SimulationError, simulate
 from feseg.stability_scan import scan
 
 comm = MPI.COMM_WORLD
+ct.parallel_safe(comm)
 root = ct.output_root("demo_section_instability")
 checks = ct.Checks("section_instability")
 ROOT0 = comm.rank == 0

@@ -102,3 +102,25 @@ def test_underresolved_front_overshoots_alike_with_and_without_supg_and_fails_ex
     assert "outside [0, 1]" in checked.error and "numerics.bounds_tolerance" in checked.error
     t_fail = checked.accepted[-1].t_n + checked.accepted[-1].dt
     assert 15.0 < t_fail < 30.0, t_fail
+
+
+# ------------------------------------------------------------ 3. time steps in the overturn
+@pytest.mark.slow
+def test_large_fixed_steps_are_stable_through_the_overturn_and_bdf2_is_closer(tmp_path):
+    """From the adaptive state at t = 200, BDF1 and BDF2 with dt = 20 (4-8x the controller's
+    step in the overturn) run to t = 300 with no rejection: the limit is accuracy, not
+    stability, and BDF2 is the more accurate (docs/stability-2d.md section 3, measured on
+    12 x 10: y_com,light errors 0.49 d against 0.78 d). On 6 x 5 cells, raw bounds."""
+    from benchmarks.stability_2d import study_dt
+
+    rows = study_dt(200.0, 300.0, [20.0], tmp_path,
+                    extra={"numerics.cells": 6, "numerics.cells_z": 5,
+                           "numerics.bounds_tolerance": 0.5})
+    ref = rows[0]
+    assert ref["mode"] == "adaptive" and ref["status"] == "ok", ref
+    assert ref["dt_max@200-300"] < 20.0  # the controller takes smaller steps there
+    err = {}
+    for r in rows[1:]:
+        assert r["status"] == "ok" and r["rejected"] == 0, r
+        err[r["integrator"]] = abs(r["ycom_light"] - ref["ycom_light"])
+    assert 0 < err["bdf2"] < err["bdf1"], err
