@@ -40,7 +40,8 @@
 # ## Set-up
 #
 # Under `CI` or `FESEG_FAST` the cross-sections run on 2 d cells (with a 2 d interface) to
-# t = 500 and the checks that need the full runs are skipped. Run it under MPI to halve the time:
+# t = 600 (binary) and 500 (ternary), and the checks that need the full runs are skipped.
+# Run it under MPI to halve the time:
 #
 #     .venv/bin/mpiexec -n 2 .venv/bin/python demos/demo_section_instability.py
 #
@@ -71,7 +72,7 @@ ROOT0 = comm.rank == 0
 # under CI: 2 d cells, with the interface widened to 2 d so that they resolve it
 FAST_MESH = (["numerics.cells=12", "numerics.cells_z=10", "mixture.interface_width=2.0"]
              if ct.FAST else [])
-T_2D = 700.0 if ct.FAST else 1000.0  # the 2 d cells of CI overturn later
+T_2D = 600.0 if ct.FAST else 1000.0  # the 2 d cells of CI overturn later (cross at t ~ 508)
 DEM_WINDOW = (250.0, 500.0)
 
 
@@ -304,4 +305,5 @@ if ROOT0:
                          "ranks": comm.size})
     checks.write(root)
     checks.assert_all()
+ct.parallel_exit(comm)
 # -
