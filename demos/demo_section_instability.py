@@ -69,9 +69,10 @@ ct.parallel_safe(comm)
 root = ct.output_root("demo_section_instability")
 checks = ct.Checks("section_instability")
 ROOT0 = comm.rank == 0
-# under CI: 2 d cells, with the interface widened to 2 d so that they resolve it
-FAST_MESH = (["numerics.cells=12", "numerics.cells_z=10", "mixture.interface_width=2.0"]
-             if ct.FAST else [])
+# under CI: 2 d cells, with the interface widened to 2 d so that they resolve it, and uniform
+# (the ternary's lid grading would make its lower cells 3 d, too coarse for that interface)
+FAST_MESH = (["numerics.cells=12", "numerics.cells_z=10", "mixture.interface_width=2.0",
+              "numerics.surface_grading=0.0"] if ct.FAST else [])
 T_2D = 600.0 if ct.FAST else 1000.0  # the 2 d cells of CI overturn later (cross at t ~ 508)
 DEM_WINDOW = (250.0, 500.0)
 
