@@ -41,6 +41,7 @@ from dolfinx import fem, mesh
 
 from feseg import initial, kinematics, rheology, segregation
 from feseg.forms import lithostatic_residual, momentum_residual, species_residual
+from feseg.linear_solvers import ksp_options
 from feseg.params import Config
 
 MESH_AXES = ("y",)
@@ -279,7 +280,7 @@ class ChuteModel(SteppedModelMixin):
         self.prefix = prefix
         self.problem = dolfinx.fem.petsc.NonlinearProblem(
             F, self.w, bcs=self.bcs, petsc_options_prefix=prefix,
-            petsc_options=newton_options(nu, _direct_solver(comm)))
+            petsc_options=newton_options(nu, comm, saddle_point=False))
         self.snes = self.problem.solver
         self._build_diagnostics(dx)
 
@@ -545,17 +546,19 @@ class ChuteModel(SteppedModelMixin):
         return res
 
 
-def newton_options(nu: dict, lu_solver: str) -> dict:
+def newton_options(nu: dict, comm: MPI.Comm, saddle_point: bool) -> dict:
     """PETSc options of every model's Newton solve: newtonls with a backtracking line search,
-    the ``numerics.snes_*`` tolerances, at least one iteration, direct LU; with
-    ``numerics.jacobian_lag`` = k > 1 the Jacobian (and its factorisation) is rebuilt only every
-    k Newton iterations (``snes_lag_jacobian``), and with ``numerics.jacobian_lag_persists``
-    also across solves, i.e. time steps (a chord method on a stale factorisation)."""
+    the ``numerics.snes_*`` tolerances, at least one iteration, and the linear solver of
+    ``numerics.linear_solver`` (:func:`feseg.linear_solvers.ksp_options`; ``saddle_point``: the
+    cross-section's velocity-pressure system); with ``numerics.jacobian_lag`` = k > 1 the
+    Jacobian (and its factorisation) is rebuilt only every k Newton iterations
+    (``snes_lag_jacobian``), and with ``numerics.jacobian_lag_persists`` also across solves,
+    i.e. time steps (a chord method on a stale factorisation)."""
     opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
             "snes_atol": nu["snes_atol"], "snes_rtol": nu["snes_rtol"], "snes_stol": 1e-12,
             "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
-            "snes_divergence_tolerance": -1, "ksp_type": "preonly", "pc_type": "lu",
-            "pc_factor_mat_solver_type": lu_solver}
+            "snes_divergence_tolerance": -1,
+            **ksp_options(nu["linear_solver"], comm, saddle_point)}
     if nu["jacobian_lag"] > 1:
         opts["snes_lag_jacobian"] = nu["jacobian_lag"]
     if nu["jacobian_lag_persists"]:
@@ -580,17 +583,6 @@ def segregation_pressure_floor(cfg: Config) -> float:
     rho_max = 6.0 / math.pi * float(max(cfg.masses))
     k = cfg["numerics.degree"]
     return math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho_max * 2.0 * dy_top / k
-
-
-def _direct_solver(comm: MPI.Comm) -> str:
-    """PETSc's own LU on one rank (3-4x faster than MUMPS for these small banded systems,
-    measured in benchmarks/profile_main.py); in parallel MUMPS, else SuperLU_dist."""
-    if comm.size == 1:
-        return "petsc"
-    for pkg in ("mumps", "superlu_dist"):
-        if PETSc.Sys().hasExternalPackage(pkg):
-            return pkg
-    return "petsc"
 
 
 SNES_REASONS = {

@@ -45,7 +45,7 @@ from dolfinx import fem, mesh
 from feseg import initial, rheology
 from feseg.chute import SteppedModelMixin, newton_options, reason_name
 from feseg.entropy_viscosity import EntropyViscosity
-from feseg.linear_solvers import attach_splits, ksp_options
+from feseg.linear_solvers import attach_splits
 from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
 from feseg.params import Config
 from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem
@@ -208,9 +208,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.pm = PeriodicMap(self.W, dirs)
         # auto: MUMPS, which pivots through the saddle point's zero pressure block (PETSc's LU
         # does not); the block preconditioners get their splits [u, f | p, lambda]
-        newton = {k: v for k, v in newton_options(nu, "mumps").items()
-                  if not k.startswith(("ksp_", "pc_"))}
-        opts = {**newton, **ksp_options(nu["linear_solver"], self.comm, saddle_point=True)}
+        opts = newton_options(nu, self.comm, saddle_point=True)
         q = ufl.TestFunctions(self.W)[1]
         self.problem = PeriodicNonlinearProblem(
             self.F, self.w, self.bcs, self.pm, petsc_options_prefix=self.prefix,

@@ -26,14 +26,17 @@ from petsc4py import PETSc
 
 import numpy as np
 
+from feseg.params import choices
+
 DIRECT = ("mumps", "superlu_dist", "petsc")
 BLOCK = ("schur-lu", "schur-gamg")
-SOLVERS = ("auto", *DIRECT, *BLOCK)
+SOLVERS = choices("numerics.linear_solver")  # auto, DIRECT, BLOCK
 
 
 def direct_package(comm: MPI.Comm, saddle_point: bool) -> str:
-    """The LU package of ``auto``: MUMPS for a saddle point or in parallel, PETSc's LU for a
-    serial column, SuperLU_dist when MUMPS is missing."""
+    """The LU package of ``auto``: PETSc's own LU for a serial column (3-4x faster than MUMPS
+    for these small banded systems, benchmarks/profile_main.py), MUMPS for a saddle point or in
+    parallel, SuperLU_dist when MUMPS is missing."""
     if comm.size == 1 and not saddle_point:
         return "petsc"
     for pkg in ("mumps", "superlu_dist"):

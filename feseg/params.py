@@ -112,11 +112,16 @@ _CHOICES = {
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
     "numerics.stabilisation": ("auto", "none", "supg", "entropy-viscosity"),
-    # feseg.linear_solvers.SOLVERS (params imports no PETSc)
+    # feseg.linear_solvers takes its SOLVERS from here (params imports no PETSc)
     "numerics.linear_solver": ("auto", "mumps", "superlu_dist", "petsc", "schur-lu",
                                "schur-gamg"),
 }
 INITIAL_KINDS = ("mixed", "heavy-near-base", "light-near-base")
+
+
+def choices(key: str) -> tuple[str, ...]:
+    """The allowed words of a choice key (e.g. ``numerics.linear_solver``)."""
+    return _CHOICES[key]
 
 
 @dataclass(frozen=True)
