@@ -256,7 +256,8 @@ class ChuteModel(SteppedModelMixin):
         cl = self.closures(self.w)
         cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
         tests = ufl.TestFunctions(self.W)
-        dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": 3 * k + 2})
+        dx = ufl.Measure("dx", domain=self.msh, metadata={
+            "quadrature_degree": self.cfg["numerics.quadrature_degree"] or 3 * k + 2})
         a0, a1, a2 = self.alpha
         g3 = (self.par["sin"], -self.par["cos"], 0.0)
         gravity_u = ufl.as_vector([g3[kinematics.AXES.index(a)] for a in VELOCITY_AXES])

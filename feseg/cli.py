@@ -1,6 +1,6 @@
 """Command line: ``feseg run CONFIG.toml [--set section.key=value ...] [--out DIR] [--resume]``,
 ``feseg plot DIR``, ``feseg profile DIR --time T --csv F`` and
-``feseg stability CONFIG.toml --times T1,T2,...``.
+``feseg stability CONFIG.toml --times T1,T2,... [--kx KX1,KX2,...]``.
 
 User errors (bad config, unreadable files) print one line naming the key and exit with
 status 2, without a traceback; numerical failures exit with status 3 and keep the outputs.
@@ -42,11 +42,14 @@ def _parser() -> argparse.ArgumentParser:
                     help="the 20-snapshot average instead of the raw profile")
     ex.add_argument("--csv", type=Path, required=True, help="the CSV file to write")
     st = sub.add_parser("stability", help="linear stability of the column's states to "
-                        "cross-slope modes: growth rate against wavelength")
+                        "cross-slope (and oblique) modes: growth rate against wavelength")
     st.add_argument("config", type=Path)
     st.add_argument("--times", required=True, help="base times, e.g. 50,100,150")
     st.add_argument("--wavelengths", default="5:100:40",
                     help="LO:HI:N (log-spaced) or a comma list, in d (default 5:100:40)")
+    st.add_argument("--kx", default="0",
+                    help="downslope wavenumbers k_x >= 0 (1/d), a comma list, e.g. 0,0.1,0.3 "
+                    "(default 0: cross-slope modes; else oblique modes e^{i(k_x x + k_z z)})")
     st.add_argument("--target", type=float, default=0.5,
                     help="an upper bound of the growth rates (the eigen-solver's shift)")
     st.add_argument("--set", dest="overrides", action="append", default=[],
@@ -174,27 +177,33 @@ def _plot(outdir: Path) -> int:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    """``feseg stability``: sigma(lambda) at each base time; CSV and PNG (rank 0: the 1D
+    """``feseg stability``: sigma(k_x, lambda) at each base time; CSV and PNG (rank 0: the 1D
     problems are small and serial)."""
     if MPI.COMM_WORLD.rank != 0:
         return 0
-    from feseg.stability_scan import parse_wavelengths, scan, write
+    import numpy as np
+
+    from feseg.stability_scan import parse_kx, parse_wavelengths, scan, write
 
     cfg = load_config(args.config, args.overrides)
     logging.getLogger().setLevel(logging.WARNING)  # the base runs' rejected steps
     try:
         times = [float(v) for v in args.times.split(",")]
         lams = parse_wavelengths(args.wavelengths)
+        kx = parse_kx(args.kx)
     except ValueError as e:
-        raise ConfigError("--times/--wavelengths", f"not numbers: {e}") from e
+        raise ConfigError("--times/--wavelengths/--kx", f"not numbers: {e}") from e
     if not times or min(times) <= 0 or max(times) > 1e7:
         raise ConfigError("--times", f"base times must be in (0, 1e7] (got {args.times})")
     if lams.size == 0 or lams.min() <= 0:
         raise ConfigError("--wavelengths", f"must be > 0 (got {args.wavelengths})")
+    if not np.all(np.isfinite(kx)) or kx.min() < 0:
+        raise ConfigError("--kx", f"must be finite and >= 0 (got {args.kx}; k_x < 0 is the "
+                          "mirror image of |k_x|)")
     if args.target <= 0:
         raise ConfigError("--target", f"must be > 0 (got {args.target})")
     out = args.out or Path("out") / f"{args.config.stem}_stability"
-    res = scan(cfg, times, lams, out, target=args.target)
+    res = scan(cfg, times, lams, out, target=args.target, kx=kx)
     write(res, out)
     print(f"feseg: wrote {out / 'dispersion.csv'}, {out / 'most_unstable.csv'}, "
           f"{out / 'dispersion.png'} (the 1D base run in {out / 'base'})")

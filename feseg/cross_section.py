@@ -40,7 +40,7 @@ from petsc4py import PETSc
 import basix.ufl
 import numpy as np
 import ufl
-from dolfinx import fem, mesh
+from dolfinx import fem, la, mesh
 
 from feseg import initial, rheology
 from feseg.chute import SteppedModelMixin, newton_options, reason_name
@@ -78,9 +78,14 @@ def cells_z(cfg: Config) -> int:
 
 
 class CrossSectionModel(SteppedModelMixin):
-    """Spaces, closures, residual and solver of the cross-section, built once and reused."""
+    """Spaces, closures, residual and solver of the cross-section, built once and reused.
+
+    The geometry enters only through :attr:`MESH_AXES` (the axes the mesh spans, in the order of
+    its coordinates), :meth:`_make_mesh`, :meth:`_periodic_directions` and
+    :meth:`interface_displacement`: :class:`feseg.box.BoxModel` is this model on a 3D mesh."""
 
     captures_overturning = True
+    MESH_AXES = MESH_AXES
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
                  prefix: str = "feseg_section_", source=None,
@@ -95,10 +100,10 @@ class CrossSectionModel(SteppedModelMixin):
         self.k = k = nu["degree"]
         self.h_ref = self.h = cfg["chute.h_min"]
         self.width = cfg["domain.width"]
+        self.iy, self.iz = self.MESH_AXES.index("y"), self.MESH_AXES.index("z")
         self.nz = cells_z(cfg)
-        self.msh = section_mesh(comm, nu["cells"], self.nz, self.h_ref, self.width,
-                                nu["surface_grading"])
-        self._x_ref = self.msh.geometry.x[:, 0].copy()
+        self.msh = self._make_mesh(nu)
+        self._x_ref = self.msh.geometry.x[:, self.iy].copy()
         cell = self.msh.basix_cell()
         elems = [basix.ufl.element("Lagrange", cell, k, shape=(3,)),
                  basix.ufl.element("Lagrange", cell, max(k - 1, 1))]
@@ -107,7 +112,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.W = fem.functionspace(self.msh, basix.ufl.mixed_element(elems))
         self.w = fem.Function(self.W, name="state")
         self.w_n, self.w_nm1, self.w_tmp = (fem.Function(self.W) for _ in range(3))
-        self.physics = physics(self.msh, cfg, MESH_AXES)
+        self.physics = physics(self.msh, cfg, self.MESH_AXES)
         self.one = self.physics.one
         self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
         self.idx_u = np.asarray(self.W.sub(0).collapse()[1]).ravel()
@@ -118,7 +123,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.tan = math.tan(cfg.theta)
         fdim = self.msh.topology.dim - 1
         top = mesh.locate_entities_boundary(self.msh, fdim,
-                                            lambda x: np.isclose(x[0], self.h_ref))
+                                            lambda x: np.isclose(x[self.iy], self.h_ref))
         tags = mesh.meshtags(self.msh, fdim, np.sort(top), np.full(top.size, 2, dtype=np.int32))
         self.ds_top = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=2)
         # the closures (mu(I), phi(I), 1/gdot) are not polynomials: 3k + 2 by default
@@ -133,6 +138,27 @@ class CrossSectionModel(SteppedModelMixin):
         self.bcs = self._boundary_conditions(top)
         self._build_solver(nu)
         self._build_diagnostics()
+
+    # ------------------------------------------------------------------ geometry
+    def _make_mesh(self, nu: dict) -> mesh.Mesh:
+        """The (y, z) quadrilateral mesh of :func:`section_mesh`."""
+        return section_mesh(self.comm, nu["cells"], self.nz, self.h_ref, self.width,
+                            nu["surface_grading"])
+
+    @property
+    def lid_area(self) -> float:
+        """The measure of the lid (its length W in the section)."""
+        return self.width
+
+    def _periodic_directions(self) -> list[tuple[int, float, float]]:
+        """(coordinate, lo, hi) of the periodic directions: z with periodic sides."""
+        if self.cfg["domain.sides"] != "periodic":
+            return []
+        return [(self.iz, 0.0, self.width)]
+
+    def interface_displacement(self, x: np.ndarray) -> np.ndarray:
+        """eta at the points x (3, n) (:func:`feseg.initial.interface_displacement` of z)."""
+        return initial.interface_displacement(self.cfg, x[self.iz])
 
     # ------------------------------------------------------------------ physics
     def closures(self, w: fem.Function) -> dict:
@@ -179,7 +205,8 @@ class CrossSectionModel(SteppedModelMixin):
         """No slip at the base, u_y = 0 on the lid (u = 0 for a no-slip lid), u_z = 0 on
         free-slip side walls."""
         fdim = self.msh.topology.dim - 1
-        base = mesh.locate_entities_boundary(self.msh, fdim, lambda x: np.isclose(x[0], 0.0))
+        base = mesh.locate_entities_boundary(self.msh, fdim,
+                                             lambda x: np.isclose(x[self.iy], 0.0))
         Vu = self.W.sub(0)
         V0, _ = Vu.collapse()
         bcs = [fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological((Vu, V0), fdim,
@@ -198,14 +225,14 @@ class CrossSectionModel(SteppedModelMixin):
             bcs.append(component(1, top))
         if self.cfg["domain.sides"] == "free-slip":
             sides = mesh.locate_entities_boundary(
-                self.msh, fdim, lambda x: np.isclose(x[1], 0.0) | np.isclose(x[1], self.width))
+                self.msh, fdim,
+                lambda x: np.isclose(x[self.iz], 0.0) | np.isclose(x[self.iz], self.width))
             bcs.append(component(2, sides))
         return bcs
 
     def _build_solver(self, nu: dict) -> None:
         """One SNES on the periodic (reduced) space with the lid-pressure multiplier."""
-        dirs = [(1, 0.0, self.width)] if self.cfg["domain.sides"] == "periodic" else []
-        self.pm = PeriodicMap(self.W, dirs)
+        self.pm = PeriodicMap(self.W, self._periodic_directions())
         # auto: MUMPS, which pivots through the saddle point's zero pressure block (PETSc's LU
         # does not); the block preconditioners get their splits [u, f | p, lambda]
         opts = newton_options(nu, self.comm, saddle_point=True)
@@ -219,7 +246,7 @@ class CrossSectionModel(SteppedModelMixin):
     # ------------------------------------------------------------------ stepper interface
     def set_height(self, h: float) -> None:
         """Rescale the mesh to [0, h] in y keeping nodal values (the paper's h update)."""
-        self.msh.geometry.x[:, 0] = self._x_ref * (h / self.h_ref)
+        self.msh.geometry.x[:, self.iy] = self._x_ref * (h / self.h_ref)
         self.h = h
 
     def set_initial_state(self, cfg: Config) -> float:
@@ -231,7 +258,7 @@ class CrossSectionModel(SteppedModelMixin):
         arr = self.w.x.array
         Vu, mu = self.W.sub(0).collapse()
         fu = fem.Function(Vu)
-        fu.interpolate(lambda x: np.vstack([initial.initial_velocity(cfg, x[0], h),
+        fu.interpolate(lambda x: np.vstack([initial.initial_velocity(cfg, x[self.iy], h),
                                             0 * x[0], 0 * x[0]]))
         arr[mu] = fu.x.array
         comp = np.asarray(cfg["mixture.composition"])
@@ -243,14 +270,13 @@ class CrossSectionModel(SteppedModelMixin):
         c = (1 - a0 * self.tan) * math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho
         Vp, mp = self.W.sub(1).collapse()
         fp = fem.Function(Vp)
-        fp.interpolate(lambda x: c * (h - x[0]))
+        fp.interpolate(lambda x: c * (h - x[self.iy]))
         arr[mp] = fp.x.array
         if self.N > 1:
             Vf, mf = self.W.sub(2).collapse()
             ff = fem.Function(Vf)
-            eta = lambda z: initial.interface_displacement(cfg, z)
             ff.interpolate(lambda x: initial.concentrations(
-                cfg, np.clip(x[0] - eta(x[1]), 0.0, h), h)[:-1])
+                cfg, np.clip(x[self.iy] - self.interface_displacement(x), 0.0, h), h)[:-1])
             arr[mf] = ff.x.array
         self.w.x.scatter_forward()
         return h
@@ -261,7 +287,8 @@ class CrossSectionModel(SteppedModelMixin):
         cl = self.closures(self.w_tmp)
         self._cl_out = cl
         dx = self.dx
-        y, z = ufl.SpatialCoordinate(self.msh)
+        X = ufl.SpatialCoordinate(self.msh)
+        y, z = X[self.iy], X[self.iz]
         up2 = cl["u"][1] ** 2 + cl["u"][2] ** 2
         forms = {"area": 1.0 * dx, "ux": cl["u"][0] * dx, "phi": cl["phi"] * dx,
                  "illposed": self.physics.illposed_indicator(cl) * dx,
@@ -301,17 +328,30 @@ class CrossSectionModel(SteppedModelMixin):
         n_owned = V1.dofmap.index_map.size_local
         self._n_owned = n_owned
         X = V1.tabulate_dof_coordinates()[:n_owned]
-        allX = self.comm.gather(X[:, :2].copy(), root=0)
+        allX = self.comm.gather(X.copy(), root=0)
         self._bins = self._weights = self.xi = None
         if self.comm.rank == 0:
             X = np.concatenate(allX)
-            key = np.round(X[:, 0] / self.h_ref, 9)
+            key = np.round(X[:, self.iy] / self.h_ref, 9)
             self.xi, self._bins = np.unique(key, return_inverse=True)
-            zedge = np.isclose(X[:, 1], 0.0) | np.isclose(X[:, 1], self.width)
-            self._weights = np.where(zedge, 0.5, 1.0)
+            self._weights = self._plane_weights(X)
             self._wsum = np.bincount(self._bins, self._weights)
-        top = np.flatnonzero(np.isclose(V1.tabulate_dof_coordinates()[:n_owned, 0], self.h_ref))
+        top = np.flatnonzero(np.isclose(V1.tabulate_dof_coordinates()[:n_owned, self.iy],
+                                        self.h_ref))
         self._top = top
+
+    def _plane_weights(self, X: np.ndarray) -> np.ndarray:
+        """Trapezoid weights of the uniform Q1 node rows across the section: 1/2 at z = 0 and
+        z = W (and per further horizontal axis of the mesh, at its faces)."""
+        w = np.ones(X.shape[0])
+        for axis, (lo, hi) in self._horizontal_extent().items():
+            face = np.isclose(X[:, axis], lo) | np.isclose(X[:, axis], hi)
+            w *= np.where(face, 0.5, 1.0)
+        return w
+
+    def _horizontal_extent(self) -> dict[int, tuple[float, float]]:
+        """{coordinate: (lo, hi)} of the horizontal (uniformly meshed) axes: z."""
+        return {self.iz: (0.0, self.width)}
 
     def diagnostic_columns(self) -> list[str]:
         """The diagnostics.csv columns filled by :meth:`scalars`."""
@@ -341,9 +381,9 @@ class CrossSectionModel(SteppedModelMixin):
         """Width-averaged 1D columns plus the in-plane flow and mode amplitudes (``w_tmp``)."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        v = self._integrals()
+        v = self._last_integrals = self._integrals()
         area = v["area"]
-        out = {"h": self.h, "v_avg": v["ux"] / area, "v_surface": v["ux_top"] / self.width,
+        out = {"h": self.h, "v_avg": v["ux"] / area, "v_surface": v["ux_top"] / self.lid_area,
                "phi_avg": v["phi"] / area, "illposed_fraction": v["illposed"] / area,
                "ke_plane": v["ke"], "v_rms_plane": math.sqrt(max(v["up2"], 0.0) / area)}
         arr = self.w_tmp.x.array
@@ -411,7 +451,8 @@ class CrossSectionModel(SteppedModelMixin):
             v = ufl.TestFunction(V)
             v = v[0] if v.ufl_shape else v
             M = fem.assemble_vector(fem.form(v * ufl.dx(domain=self.msh)))
-            key = np.round(V.tabulate_dof_coordinates()[:n, 0] / self.h, 9)
+            M.scatter_reverse(la.InsertMode.add)  # the ghosts' contributions to owned nodes
+            key = np.round(V.tabulate_dof_coordinates()[:n, self.iy] / self.h, 9)
             allk = self.comm.gather(key, root=0)
             allm = self.comm.gather(M.array[:n].copy(), root=0)
             levels = idx = m = None
@@ -427,22 +468,27 @@ class CrossSectionModel(SteppedModelMixin):
             fn.interpolate(self._xdmf_exprs[name])
         return list(self.out_funcs.values())
 
+    def _snapshot_nodes(self, X: np.ndarray) -> np.ndarray:
+        """The owned Q1 nodes of the snapshot pictures: all of the section's."""
+        return np.ones(X.shape[0], dtype=bool)
+
     def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
         """f_i, u_y, u_z at the Q1 nodes with their (y, z), gathered on rank 0 (None elsewhere):
         the cross-section pictures of the paper's DEM snapshots. Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
         n = self._n_owned
-        X = self.V1.tabulate_dof_coordinates()[:n]
+        X = self.V1.tabulate_dof_coordinates()[:n]  # the current geometry: y in [0, h]
+        keep = self._snapshot_nodes(X)
         u = self.out_funcs["u"]
         u.interpolate(self._xdmf_exprs["u"])
-        uv = u.x.array.reshape(-1, 3)[:n]
-        data = {"y": X[:, 0] * self.h / self.h_ref, "z": X[:, 1], "u_y": uv[:, 1],
+        uv = u.x.array.reshape(-1, 3)[:n][keep]
+        data = {"y": X[keep, self.iy], "z": X[keep, self.iz], "u_y": uv[:, 1],
                 "u_z": uv[:, 2]}
         for name in self.cfg.names:
             fn = self._prof_funcs[f"f_{name}"]
             fn.interpolate(self._exprs[f"f_{name}"])
-            data[f"f_{name}"] = fn.x.array[:n]
+            data[f"f_{name}"] = fn.x.array[:n][keep]
         gathered = {k: self.comm.gather(np.ascontiguousarray(v), root=0) for k, v in data.items()}
         if self.comm.rank != 0:
             return None

@@ -1,4 +1,5 @@
-"""Frozen-time linear stability of a z-invariant (1D column) state to cross-slope Fourier modes.
+"""Frozen-time linear stability of a z-invariant (1D column) state to cross-slope Fourier modes,
+and to oblique ones.
 
 A base state w0(y) = (u_x(y), 0, 0; p(y); f_i(y)) of the cross-section, which is the 1D column
 (the z-invariant cross-section *is* the column), is perturbed by
@@ -21,6 +22,24 @@ and the same with the time-derivative slot gives the mass form m(dw, v). The eig
 is solved with SLEPc (Krylov-Schur, shift-and-invert about a target to the right of the
 spectrum, MUMPS). M is singular (pressure, Dirichlet rows): those eigenvalues are infinite and
 shift-and-invert ignores them.
+
+Oblique modes (``oblique=True``; docs/oblique-modes.md): the same pair with the phase
+theta = k_x x + k_z z,
+
+    w = w0(y) + [w_c(y) cos(theta) + w_s(y) sin(theta)] e^{sigma t},
+
+on jets with the three axes (x, y, z): d/dx = k_x (w_s cos - w_c sin), d/dz = k_z (w_s cos -
+w_c sin). The mode depends on (x, z) only through theta, so the average over the (x, z) plane
+is again the mean of the phases theta = 0 (value w_c, d/dx = k_x w_s, d/dz = k_z w_s) and
+pi/2 (w_s, -k_x w_c, -k_z w_c). The base's advection u_x(y) d/dx = k_x u_x (partner) couples the
+cos and sin parts antisymmetrically: the pencil is non-normal and its eigenvalues come in pairs
+(sigma, conj sigma), one mode e^{+i theta} and one e^{-i theta}. Reported is the first (the
+dense solver's reduced pencil has only these; :meth:`FourierStability.orient` picks it from a
+SLEPc pair): Re sigma is the growth rate, c = -Im sigma / k_x the phase speed down the slope.
+A shift-and-invert search about a real target does not find a rightmost eigenvalue far off the
+real axis; :meth:`FourierStability.rightmost_dense` (QZ) does. ``oblique=False`` builds the
+forms of the (y, z) jets: the cross-slope problem as before (the same compiled forms and
+numbers; at k_x = 0 the oblique forms assemble the same matrices).
 
 The base is *frozen*: its own time derivative (the developing flow, the segregating interface)
 is left out, and so is the change of h (a single mode leaves <phi> unchanged to first order).
@@ -47,25 +66,48 @@ from feseg.mixture_flow import GranularMixture, Jet, Mixture, Tests
 from feseg.params import Config
 
 MESH_AXES = ("y", "z")
+OBLIQUE_AXES = ("x", "y", "z")
 
 
 @dataclass
 class Mode:
-    """One eigenpair: sigma (complex), the wavelength and the eigenvector (reduced parts)."""
+    """One eigenpair: sigma (complex), the cross-slope wavelength 2 pi / k_z, the eigenvector
+    (the cos/sin parts; complex for k_x != 0 and from :meth:`FourierStability.leading_dense`)
+    and k_x."""
 
     sigma: complex
     wavelength: float
     vector: np.ndarray
+    kx: float = 0.0
 
 
-def _grad_vec(value: object, dz: object) -> object:
-    """(3 x 2) jet gradient [d/dy value, dz] of a 3-vector."""
-    return ufl.as_matrix([[value[i].dx(0), dz[i]] for i in range(3)])
+def _grad_vec(value: object, dz: object, dx: object = None) -> object:
+    """Jet gradient of a 3-vector: (3 x 2) [d/dy value, dz], or (3 x 3) [dx, d/dy value, dz]
+    with an x-derivative ``dx``."""
+    if dx is None:
+        return ufl.as_matrix([[value[i].dx(0), dz[i]] for i in range(3)])
+    return ufl.as_matrix([[dx[i], value[i].dx(0), dz[i]] for i in range(3)])
 
 
-def _grad_scalar(value: object, dz: object) -> object:
-    """(2,) jet gradient [d/dy value, dz] of a scalar."""
-    return ufl.as_vector([value.dx(0), dz])
+def _grad_scalar(value: object, dz: object, dx: object = None) -> object:
+    """Jet gradient of a scalar: (2,) [d/dy value, dz], or (3,) [dx, d/dy value, dz]."""
+    if dx is None:
+        return ufl.as_vector([value.dx(0), dz])
+    return ufl.as_vector([dx, value.dx(0), dz])
+
+
+@dataclass
+class _Phase:
+    """A cos/sin pair at one phase theta: values and their x- and z-derivatives (None for dx
+    without the x axis): u, du/dx, du/dz, p, f_i, df_i/dx, df_i/dz."""
+
+    u: object
+    ux: object
+    uz: object
+    p: object
+    f: list
+    fx: list
+    fz: list
 
 
 class FourierStability:
@@ -78,14 +120,17 @@ class FourierStability:
 
     def __init__(self, cfg: Config, msh: mesh.Mesh, degree: int = 2,
                  physics: Callable[..., Mixture] = GranularMixture,
-                 prefix: str = "feseg_stability_"):
+                 prefix: str = "feseg_stability_", oblique: bool = False):
         """Spaces (Q_k velocity, Q_{k-1} pressure, Q_k concentrations, each as a cos/sin pair),
-        the base-state function and the two bilinear forms, compiled once."""
+        the base-state function and the two bilinear forms, compiled once. ``oblique``: jets
+        with the x axis too, modes e^{i(k_x x + k_z z)} (else k_x = 0 only)."""
         if msh.comm.size != 1:
             raise ValueError("the Fourier stability problem is 1D and serial: build it on a "
                              "mesh of MPI.COMM_SELF")
         self.cfg, self.msh, self.N, self.prefix = cfg, msh, cfg.n_species, prefix
-        self.physics = physics(msh, cfg, MESH_AXES)
+        self.oblique = bool(oblique)
+        self.mesh_axes = OBLIQUE_AXES if self.oblique else MESH_AXES
+        self.physics = physics(msh, cfg, self.mesh_axes)
         cell = msh.basix_cell()
         one = [basix.ufl.element("Lagrange", cell, degree, shape=(3,)),
                basix.ufl.element("Lagrange", cell, max(degree - 1, 1))]
@@ -95,44 +140,56 @@ class FourierStability:
         self.B = fem.functionspace(msh, basix.ufl.mixed_element(one))
         self.V = fem.functionspace(msh, basix.ufl.mixed_element(one + one))
         self.base = fem.Function(self.B, name="base")
-        self.k = fem.Constant(msh, PETSc.ScalarType(1.0))
+        self.k = fem.Constant(msh, PETSc.ScalarType(1.0))  # k_z
+        self.kx = fem.Constant(msh, PETSc.ScalarType(0.0))
         self.dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 3 * degree + 2})
         self._a, self._m = self._forms()
         self.bcs = self._boundary_conditions()
+        self._pairs: tuple[np.ndarray, np.ndarray] | None = None
         self.A = dolfinx.fem.petsc.create_matrix(self._a)
         self.M = dolfinx.fem.petsc.create_matrix(self._m)
 
     # ------------------------------------------------------------------ forms
-    def _parts(self, parts: Sequence, phase: int) -> tuple:
-        """(u, dz u, p, dz p, f list, dz f list) of a cos/sin pair at kz = 0 (phase 0) or
-        kz = pi/2 (phase 1)."""
+    def _parts(self, parts: Sequence, phase: int) -> _Phase:
+        """A cos/sin pair at theta = 0 (phase 0: value c, d/dx = k_x s, d/dz = k_z s) or
+        theta = pi/2 (phase 1: value s, d/dx = -k_x c, d/dz = -k_z c)."""
         n = self.n_parts
         c, s = parts[:n], parts[n:]
         val, partner, sign = (c, s, 1.0) if phase == 0 else (s, c, -1.0)
-        k = sign * self.k
-        fv = [val[2][i] for i in range(self.N - 1)] if self.N > 1 else []
-        fz = [k * partner[2][i] for i in range(self.N - 1)] if self.N > 1 else []
-        return val[0], k * partner[0], val[1], k * partner[1], fv, fz
+        k, kx = sign * self.k, sign * self.kx
+        nf = self.N - 1
+        fv = [val[2][i] for i in range(nf)] if nf else []
+        fz = [k * partner[2][i] for i in range(nf)] if nf else []
+        if not self.oblique:
+            return _Phase(val[0], None, k * partner[0], val[1], fv, [None] * nf, fz)
+        fx = [kx * partner[2][i] for i in range(nf)] if nf else []
+        return _Phase(val[0], kx * partner[0], k * partner[0], val[1], fv, fx, fz)
 
     def _forms(self) -> tuple[fem.Form, fem.Form]:
-        """a = d/d(dw) and m = d/d(dw_t) of the phase-averaged residual, at dw = dw_t = 0."""
+        """a = d/d(dw) and m = d/d(dw_t) of the phase-averaged residual, at dw = dw_t = 0:
+        F = 1/2 sum_{theta = 0, pi/2} R(jet(w0 + dw), dw_t; jet(v)); the base has no x- or
+        z-derivatives."""
         delta, rate = fem.Function(self.V), fem.Function(self.V)  # zero placeholders
         b = ufl.split(self.base)
-        fb = [b[2][i] for i in range(self.N - 1)] if self.N > 1 else []
+        nf = self.N - 1
+        fb = [b[2][i] for i in range(nf)] if nf else []
         zero3, zero = ufl.as_vector([0.0, 0.0, 0.0]), 0.0
+        ox = self.oblique  # the base's x-derivatives (zero) enter only with the x axis
         tests, dparts, rparts = (ufl.TestFunctions(self.V), ufl.split(delta), ufl.split(rate))
         F = 0
         for phase in (0, 1):
-            u, uz, p, _, f, fz = self._parts(dparts, phase)
-            jet = Jet(b[0] + u, _grad_vec(b[0] + u, zero3 + uz), b[1] + p,
-                      [fb[i] + f[i] for i in range(self.N - 1)],
-                      [_grad_scalar(fb[i] + f[i], zero + fz[i]) for i in range(self.N - 1)])
-            wu, wuz, q, _, wf, wfz = self._parts(tests, phase)
-            tj = Tests(wu, _grad_vec(wu, wuz), q, wf,
-                       [_grad_scalar(wf[i], wfz[i]) for i in range(self.N - 1)])
-            ut, _, _, _, ft, _ = self._parts(rparts, phase)
+            d = self._parts(dparts, phase)
+            jet = Jet(b[0] + d.u,
+                      _grad_vec(b[0] + d.u, zero3 + d.uz, zero3 + d.ux if ox else None),
+                      b[1] + d.p, [fb[i] + d.f[i] for i in range(nf)],
+                      [_grad_scalar(fb[i] + d.f[i], zero + d.fz[i],
+                                    zero + d.fx[i] if ox else None) for i in range(nf)])
+            w = self._parts(tests, phase)
+            tj = Tests(w.u, _grad_vec(w.u, w.uz, w.ux), w.p, w.f,
+                       [_grad_scalar(w.f[i], w.fz[i], w.fx[i]) for i in range(nf)])
+            r = self._parts(rparts, phase)
             cl = self.physics.closures(jet)
-            F += 0.5 * self.physics.residual(cl, ut, ft, tj, self.dx)
+            F += 0.5 * self.physics.residual(cl, r.u, r.f, tj, self.dx)
         trial = ufl.TrialFunction(self.V)
         return (fem.form(ufl.derivative(F, delta, trial)),
                 fem.form(ufl.derivative(F, rate, trial)))
@@ -183,22 +240,29 @@ class FourierStability:
             put(2, f)
 
     # ------------------------------------------------------------------ eigenproblem
-    def assemble(self, wavelength: float) -> None:
-        """A and M at k = 2 pi / wavelength (Dirichlet rows: 1 in A, 0 in M)."""
+    def assemble(self, wavelength: float, kx: float = 0.0) -> None:
+        """A and M at k_z = 2 pi / wavelength (math.inf: k_z = 0) and k_x (Dirichlet rows: 1 in
+        A, 0 in M). k_x != 0 needs ``oblique=True``."""
+        if kx != 0.0 and not self.oblique:
+            raise ValueError("k_x != 0 needs the oblique problem: FourierStability(..., "
+                             "oblique=True)")
         self.k.value = 2.0 * math.pi / wavelength
+        self.kx.value = float(kx)
         for mat, form, diag in ((self.A, self._a, 1.0), (self.M, self._m, 0.0)):
             mat.zeroEntries()
             dolfinx.fem.petsc.assemble_matrix(mat, form, bcs=self.bcs, diag=diag)
             mat.assemble()
 
     def growth_rates(self, wavelength: float, target: float = 1.0, nev: int = 6,
-                     tol: float = 1e-10) -> list[Mode]:
+                     tol: float = 1e-10, kx: float = 0.0) -> list[Mode]:
         """The ``nev`` eigenvalues sigma of -A x = sigma M x nearest ``target`` (which should
-        lie to the right of the spectrum: the nearest are then the rightmost), sorted by
-        decreasing real part. Raises RuntimeError if SLEPc does not converge."""
+        lie to the right of the spectrum: the nearest are then the rightmost, for eigenvalues
+        near the real axis; for oblique modes of a sheared base, whose Im sigma may be large,
+        use :meth:`rightmost_dense`), sorted by decreasing real part. Raises RuntimeError if SLEPc
+        does not converge."""
         from slepc4py import SLEPc
 
-        self.assemble(wavelength)
+        self.assemble(wavelength, kx)
         negA = self.A.copy()
         negA.scale(-1.0)
         eps = SLEPc.EPS().create(MPI.COMM_SELF)
@@ -226,15 +290,100 @@ class FourierStability:
             negA.destroy()
             raise RuntimeError(f"SLEPc converged {nconv} of {nev} eigenpairs at wavelength "
                                f"{wavelength} (reason {reason})")
-        vr = negA.createVecRight()
+        vr, vi = negA.createVecRight(), negA.createVecRight()
         modes = []
         for i in range(nconv):
-            sig = eps.getEigenpair(i, vr)
-            modes.append(Mode(complex(sig), wavelength, vr.array.copy()))
+            if kx == 0.0:
+                sig = eps.getEigenpair(i, vr)
+                modes.append(Mode(complex(sig), wavelength, vr.array.copy(), 0.0))
+            else:  # the e^{+i theta} member of a complex pair (orient)
+                sig = complex(eps.getEigenpair(i, vr, vi))
+                sig, x = self.orient(sig, vr.array + 1j * vi.array)
+                modes.append(Mode(sig, wavelength, x, float(kx)))
         eps.destroy()
         negA.destroy()
         vr.destroy()
+        vi.destroy()
         return sorted(modes, key=lambda m: -m.sigma.real)
+
+    def eigenvalues_dense(self, wavelength: float, kx: float = 0.0,
+                          bound: float = 1e3) -> np.ndarray:
+        """Every finite eigenvalue sigma of the e^{+i theta} modes with |sigma| < ``bound``,
+        sorted by decreasing Re sigma: a dense QZ solve (scipy; the sizes of a 1D profile) of
+        the complex pencil of :meth:`reduced_pencil`. M is singular (pressure and Dirichlet
+        rows): its infinite eigenvalues, beta = 0 or |sigma| >> bound in sigma = alpha / beta,
+        are dropped. The rightmost is certain whatever Im sigma, unlike the shift-and-invert
+        search about a real target of :meth:`growth_rates`."""
+        from scipy.linalg import eig
+
+        negA, M = self.reduced_pencil(wavelength, kx)
+        alpha, beta = eig(negA, M, right=False, homogeneous_eigvals=True)
+        ok = np.abs(alpha) < bound * np.abs(beta)
+        sig = alpha[ok] / beta[ok]
+        return sig[np.argsort(-sig.real, kind="stable")]
+
+    def rightmost_dense(self, wavelength: float, kx: float = 0.0,
+                        bound: float = 1e3) -> Mode:
+        """The e^{+i theta} mode of largest Re sigma (:meth:`eigenvalues_dense`) with its
+        eigenvector (:meth:`leading_dense`)."""
+        return self.leading_dense(wavelength, kx, 1, bound)[0]
+
+    def leading_dense(self, wavelength: float, kx: float = 0.0, n: int = 10,
+                      bound: float = 1e3) -> list[Mode]:
+        """The n e^{+i theta} modes of largest Re sigma (:meth:`eigenvalues_dense`), each with
+        its eigenvector (X_c, X_s = i X_c) on the cos/sin dofs by inverse iteration
+        x <- (-A_r - sigma M_r)^{-1} M_r x (two steps: sigma is exact to round-off)."""
+        from scipy.linalg import lu_factor, lu_solve
+
+        sigs = self.eigenvalues_dense(wavelength, kx, bound)[:n]
+        negA, M = self.reduced_pencil(wavelength, kx)
+        c, s = self._pair_dofs()
+        modes = []
+        for sig in sigs:
+            lu = lu_factor(negA - sig * M, check_finite=False)
+            x = np.random.default_rng(0).standard_normal(negA.shape[0]).astype(complex)
+            for _ in range(2):
+                x = lu_solve(lu, M @ x, check_finite=False)
+                x /= np.linalg.norm(x)
+            X = np.zeros(2 * c.size, dtype=complex)
+            X[c], X[s] = x, 1j * x
+            modes.append(Mode(complex(sig), wavelength, X, float(kx)))
+        return modes
+
+    def reduced_pencil(self, wavelength: float, kx: float = 0.0
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(-A_r, M_r), A_r = A_cc + i A_cs (and M_r alike) on the cos dofs: the pencil of the
+        e^{+i theta} modes X_s = i X_c. A translation in theta rotates (w_c, w_s) and commutes
+        with A and M, so A_ss = A_cc and A_sc = -A_cs, and -A x = sigma M x with
+        x = (X_c, i X_c) is -A_r X_c = sigma M_r X_c (the other member of each pair is
+        X_s = -i X_c, the conjugate pencil)."""
+        self.assemble(wavelength, kx)
+        c, s = self._pair_dofs()
+        A, M = (m.copy().convert("dense").getDenseArray() for m in (self.A, self.M))
+        red = lambda X: X[np.ix_(c, c)] + 1j * X[np.ix_(c, s)]
+        return -red(A), red(M)
+
+    def _pair_dofs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The dofs of the cos parts and, in the same order, of the sin parts (cached)."""
+        if self._pairs is None:
+            def dofs(first: int) -> np.ndarray:
+                """The dofs of parts first .. first + n_parts - 1, concatenated."""
+                return np.concatenate([np.asarray(self.V.sub(first + j).collapse()[1]).ravel()
+                                       for j in range(self.n_parts)])
+
+            self._pairs = (dofs(0), dofs(self.n_parts))
+        return self._pairs
+
+    def orient(self, sigma: complex, X: np.ndarray) -> tuple[complex, np.ndarray]:
+        """The real pencil's eigenpair (sigma, X) is the mode Re[X(y, theta) e^{sigma t}] with
+        X_c cos theta + X_s sin theta = [(X_c - i X_s) e^{i theta} + (X_c + i X_s)
+        e^{-i theta}] / 2; translation invariance in theta makes it one of the two. Returns the
+        e^{+i theta} member (sigma, X) or (conj sigma, conj X): so that a mode
+        e^{i(k_x x + k_z z) + sigma t} travels down the slope at c = -Im sigma / k_x."""
+        c, s = self._pair_dofs()
+        plus = np.linalg.norm(X[c] - 1j * X[s])
+        minus = np.linalg.norm(X[c] + 1j * X[s])
+        return (sigma, X) if plus >= minus else (sigma.conjugate(), X.conjugate())
 
     def species_part(self, mode: Mode, i: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(cos, sin) parts of species i's eigenfunction at its dofs."""
@@ -247,10 +396,12 @@ class FourierStability:
 
 
 def dispersion(stab: FourierStability, wavelengths: Sequence[float], target: float = 1.0,
-               nev: int = 6) -> np.ndarray:
-    """sigma_max (the largest real part) at each wavelength."""
-    return np.array([stab.growth_rates(lam, target=target, nev=nev)[0].sigma.real
+               nev: int = 6, kx: float = 0.0) -> np.ndarray:
+    """sigma_max (the largest real part) at each wavelength 2 pi / k_z, at k_x, by the SLEPc
+    search of :meth:`FourierStability.growth_rates` (for k_x != 0 on a sheared base use
+    :meth:`FourierStability.rightmost_dense`)."""
+    return np.array([stab.growth_rates(lam, target=target, nev=nev, kx=kx)[0].sigma.real
                      for lam in wavelengths])
 
 
-__all__ = ["FourierStability", "Mode", "dispersion"]
+__all__ = ["MESH_AXES", "OBLIQUE_AXES", "FourierStability", "Mode", "dispersion"]

@@ -35,7 +35,7 @@ COMPOSITION_TOL = 1.0e-4
 REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
-    "domain": {"kind": "column", "width": 20.0, "sides": "periodic"},
+    "domain": {"kind": "column", "width": 20.0, "length": 20.0, "sides": "periodic"},
     "chute": {"theta_deg": 25.0, "h_min": 24.0},
     "mixture": {
         "initial": "mixed",
@@ -59,6 +59,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "numerics": {
         "cells": 100,
         "cells_z": 0,
+        "cells_x": 0,
         "degree": 2,
         "t_start": 0.0,
         "t_end": 6000.0,
@@ -104,7 +105,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 _CHOICES = {
-    "domain.kind": ("column", "cross-section"),
+    "domain.kind": ("column", "cross-section", "box"),
     "domain.sides": ("periodic", "free-slip"),
     "mixture.initial_velocity": ("rest", "bagnold"),
     "rheology.anisotropy": ("variable", "constant", "off"),
@@ -260,7 +261,7 @@ def warn_low_pressure_floor(cfg: Config) -> None:
     lid carries tension in its overturn, and with a small floor the Newton solves fail there
     (called by :class:`feseg.mixture_flow.GranularMixture`)."""
     pm = cfg["rheology.pressure_min"]
-    if (cfg["domain.kind"] == "cross-section" and pm < SECTION_PRESSURE_MIN
+    if (cfg["domain.kind"] in ("cross-section", "box") and pm < SECTION_PRESSURE_MIN
             and cfg["mixture.initial"] == "light-near-base"):
         warnings.warn(f"rheology.pressure_min = {pm:g} in a light-near-base cross-section: the "
                       "lid carries tension in the overturn and the Newton solves fail with "
@@ -498,6 +499,15 @@ def _validate_domain(merged: dict) -> None:
     if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 < w <= 1e4:
         raise ConfigError("domain.width", f"must be a number in (0, 1e4] d (got {w!r})")
     dom["width"] = float(w)
+    length = dom["length"]
+    if (isinstance(length, bool) or not isinstance(length, (int, float))
+            or not 0 < length <= 1e4):
+        raise ConfigError("domain.length", f"must be a number in (0, 1e4] d (got {length!r})")
+    dom["length"] = float(length)
+    cx = nu["cells_x"]
+    if isinstance(cx, bool) or not isinstance(cx, int) or not 0 <= cx <= 10**5 or cx == 1:
+        raise ConfigError("numerics.cells_x", "must be an integer >= 2, or 0 for cells of "
+                          f"aspect ~1 (got {cx!r})")
     cz = nu["cells_z"]
     if isinstance(cz, bool) or not isinstance(cz, int) or not 0 <= cz <= 10**5 or cz == 1:
         raise ConfigError("numerics.cells_z", "must be an integer >= 2, or 0 for cells of "
@@ -515,6 +525,9 @@ def _validate_domain(merged: dict) -> None:
     shift = pert["shift"]
     if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):
         raise ConfigError("mixture.perturbation.shift", f"must be a number in d (got {shift!r})")
+    if dom["kind"] == "box" and dom["sides"] != "periodic" and mode == 0 and amp > 0:
+        raise ConfigError("mixture.perturbation.mode", "0 (random oblique modes) needs "
+                          'domain.sides = "periodic" in the box; use a wall mode n >= 1')
     if dom["sides"] == "free-slip" and shift != 0:
         raise ConfigError("mixture.perturbation.shift", "must be 0 with free-slip walls (the "
                           "wall modes are pinned to the walls)")

@@ -61,7 +61,12 @@ class Result:
 
 
 def model_for(cfg: Config) -> type:
-    """The model class of ``domain.kind``: the 1D column or the 2D (y-z) cross-section."""
+    """The model class of ``domain.kind``: the 1D column, the 2D (y-z) cross-section or the 3D
+    box."""
+    if cfg["domain.kind"] == "box":
+        from feseg.box import BoxModel
+
+        return BoxModel
     if cfg["domain.kind"] == "cross-section":
         from feseg.cross_section import CrossSectionModel
 

@@ -2,11 +2,14 @@
 
 The base states are the 1D (column) run of the configuration (a cross-section config is run as
 its column) at the requested times; for each, :class:`feseg.linear_stability.FourierStability`
-gives the rightmost growth rate sigma at every wavelength of the scan, and the most unstable
-wavelength lambda_max and sigma_max are refined by a parabola in ln(lambda) through the three
-best points. Files: ``dispersion.csv`` (t, h, wavelength, k, sigma, sigma_imag),
-``most_unstable.csv`` (t, h, lambda_max, sigma_max, e_folding_time) and ``dispersion.png``; the
-base run's own outputs in ``base/``.
+gives the rightmost growth rate sigma at every cross-slope wavelength lambda = 2 pi / k_z of the
+scan and every downslope wavenumber k_x (``--kx``, default 0: the cross-slope modes; oblique
+modes e^{i(k_x x + k_z z)} otherwise, docs/oblique-modes.md), and the most unstable wavelength
+lambda_max and sigma_max are refined by a parabola in ln(lambda) through the three best points.
+Files: ``dispersion.csv`` (t, h, wavelength, k, sigma, sigma_imag, kx; k = k_z, sigma = Re,
+sigma_imag = Im of the rightmost eigenvalue, c = -sigma_imag / kx the phase speed),
+``most_unstable.csv`` (t, h, lambda_max, sigma_max, e_folding_time, kx) and ``dispersion.png``;
+the base run's own outputs in ``base/``.
 """
 
 from __future__ import annotations
@@ -27,7 +30,10 @@ from feseg.params import Config, load_config
 
 @dataclass
 class Scan:
-    """sigma(lambda) at each base time, and the refined maxima."""
+    """sigma(lambda) at each base time and k_x, and the refined maxima. ``sigma``,
+    ``sigma_imag``, ``lam_max`` and ``sigma_max`` are those at ``kx[0]`` (0 by default);
+    ``sigma_kx[i, m, j]`` (and ``sigma_imag_kx``) is at times[i], kx[m], wavelengths[j], and
+    ``lam_max_kx[i, m]``, ``sigma_max_kx[i, m]`` its maxima over the wavelengths."""
 
     times: list[float]
     heights: list[float]
@@ -37,6 +43,11 @@ class Scan:
     lam_max: list[float] = field(default_factory=list)
     sigma_max: list[float] = field(default_factory=list)
     stability: FourierStability | None = None  # the operator, at the last base state
+    kx: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    sigma_kx: np.ndarray | None = None  # (n_times, n_kx, n_wavelengths)
+    sigma_imag_kx: np.ndarray | None = None
+    lam_max_kx: np.ndarray | None = None  # (n_times, n_kx)
+    sigma_max_kx: np.ndarray | None = None
 
 
 def column_config(cfg: Config, t_end: float) -> Config:
@@ -67,6 +78,17 @@ def rightmost(stab: FourierStability, wavelength: float, target: float, nev: int
     return best if best.real >= sig.real - 1e-9 * abs(target) else sig
 
 
+def growth_rate(stab: FourierStability, wavelength: float, kx: float, target: float) -> complex:
+    """The rightmost eigenvalue at k_z = 2 pi / wavelength and k_x: :func:`rightmost`
+    (shift-and-invert, as before) for k_x = 0, where it lies on or near the real axis; for
+    k_x != 0 the base's advection moves it off the axis by -i k_x c (c up to the surface
+    speed), where a real target misses it, so a dense solve of the e^{+i theta} pencil
+    (:meth:`FourierStability.rightmost_dense`)."""
+    if kx == 0.0:
+        return rightmost(stab, wavelength, target)
+    return stab.rightmost_dense(wavelength, kx).sigma
+
+
 def refine_maximum(lams: np.ndarray, sig: np.ndarray) -> tuple[float, float]:
     """(lambda_max, sigma_max): a parabola in ln(lambda) through the best point and its two
     neighbours (the end point itself if the maximum is at an end of the scan)."""
@@ -82,63 +104,93 @@ def refine_maximum(lams: np.ndarray, sig: np.ndarray) -> tuple[float, float]:
 
 
 def scan(cfg: Config, times: Sequence[float], wavelengths: Sequence[float],
-         outdir: Path | None = None, target: float = 0.5, progress: bool = True) -> Scan:
-    """Run the column to each base time and scan sigma(lambda) (serial: the 1D problems are
-    small). The run to the last time writes its outputs to ``outdir/base``; the others are the
-    same run stopped earlier (the stepper lands on t_end exactly), without files."""
+         outdir: Path | None = None, target: float = 0.5, progress: bool = True,
+         kx: Sequence[float] = (0.0,)) -> Scan:
+    """Run the column to each base time and scan sigma(k_x, lambda) (serial: the 1D problems
+    are small). The run to the last time writes its outputs to ``outdir/base``; the others are
+    the same run stopped earlier (the stepper lands on t_end exactly), without files. Any
+    k_x != 0 makes the operator oblique (:class:`FourierStability` ``oblique=True``; at
+    k_x = 0 it assembles the cross-slope matrices, the same numbers)."""
     from feseg.run import simulate
 
     comm = MPI.COMM_SELF
     times = sorted(float(t) for t in times)
+    kxs = np.asarray(list(kx), dtype=float)
     base_dir = None if outdir is None else Path(outdir) / "base"
     lams = np.asarray(sorted(wavelengths), dtype=float)
-    res = Scan(times, [], lams, np.empty((len(times), lams.size)),
-               np.empty((len(times), lams.size)))
+    shape = (len(times), kxs.size, lams.size)
+    sig, sig_i = np.empty(shape), np.empty(shape)
+    lmax, smax = np.empty(shape[:2]), np.empty(shape[:2])
+    res = Scan(times, [], lams, sig[:, 0, :], sig_i[:, 0, :], kx=kxs, sigma_kx=sig,
+               sigma_imag_kx=sig_i, lam_max_kx=lmax, sigma_max_kx=smax)
     for it, t in enumerate(times):
         last = it == len(times) - 1
         run = simulate(column_config(cfg, t), base_dir if last else None, comm=comm,
                        progress=False, prefix="feseg_stability_base_")
         model = run.model
         # on this run's own mesh, at its h(t) (a previous run's mesh has a previous h)
-        stab = FourierStability(column_config(cfg, t), model.msh, model.k)
+        stab = FourierStability(column_config(cfg, t), model.msh, model.k,
+                                oblique=bool(np.any(kxs != 0.0)))
         set_base_from_column(stab, model)
         res.heights.append(model.h)
-        for j, lam in enumerate(lams):
-            sig = rightmost(stab, lam, target)
-            res.sigma[it, j], res.sigma_imag[it, j] = sig.real, sig.imag
+        for m, kxm in enumerate(kxs):
+            for j, lam in enumerate(lams):
+                s = growth_rate(stab, lam, float(kxm), target)
+                sig[it, m, j], sig_i[it, m, j] = s.real, s.imag
+            lmax[it, m], smax[it, m] = refine_maximum(lams, sig[it, m])
+            if progress:
+                _report(t, model.h, float(kxm), lmax[it, m], smax[it, m], kxs.size > 1
+                        or kxm != 0.0)
         res.stability = stab
-        lm, sm = refine_maximum(lams, res.sigma[it])
-        res.lam_max.append(lm)
-        res.sigma_max.append(sm)
-        if progress:
-            print(f"feseg stability: t = {t:g}, h = {model.h:.4f}: lambda_max = {lm:.3g} d, "
-                  f"sigma_max = {sm:.4g} (e-folding time {1 / sm if sm > 0 else math.inf:.4g})",
-                  flush=True)
+        res.lam_max.append(float(lmax[it, 0]))
+        res.sigma_max.append(float(smax[it, 0]))
     return res
 
 
+def _report(t: float, h: float, kx: float, lm: float, sm: float, with_kx: bool) -> None:
+    """One progress line: lambda_max, sigma_max and the e-folding time 1 / sigma_max."""
+    at = f", k_x = {kx:g}" if with_kx else ""
+    print(f"feseg stability: t = {t:g}, h = {h:.4f}{at}: lambda_max = {lm:.3g} d, "
+          f"sigma_max = {sm:.4g} (e-folding time {1 / sm if sm > 0 else math.inf:.4g})",
+          flush=True)
+
+
 def write(res: Scan, outdir: Path) -> None:
-    """dispersion.csv, most_unstable.csv and dispersion.png in ``outdir``."""
+    """dispersion.csv, most_unstable.csv and dispersion.png in ``outdir``: one row per (t,
+    k_x, wavelength) and per (t, k_x), k_x the last column."""
     outdir.mkdir(parents=True, exist_ok=True)
+    sig = res.sigma_kx if res.sigma_kx is not None else res.sigma[:, None, :]
+    sig_i = res.sigma_imag_kx if res.sigma_imag_kx is not None else res.sigma_imag[:, None, :]
+    lmax = res.lam_max_kx if res.lam_max_kx is not None else np.array(res.lam_max)[:, None]
+    smax = res.sigma_max_kx if res.sigma_max_kx is not None else np.array(res.sigma_max)[:, None]
     with open(outdir / "dispersion.csv", "w") as fh:
-        fh.write("t,h,wavelength,k,sigma,sigma_imag\n")
+        fh.write("t,h,wavelength,k,sigma,sigma_imag,kx\n")
         for i, t in enumerate(res.times):
-            for j, lam in enumerate(res.wavelengths):
-                fh.write(f"{t:.10g},{res.heights[i]:.10g},{lam:.10g},{2 * math.pi / lam:.10g},"
-                         f"{res.sigma[i, j]:.10g},{res.sigma_imag[i, j]:.10g}\n")
+            for m, kx in enumerate(res.kx):
+                for j, lam in enumerate(res.wavelengths):
+                    fh.write(f"{t:.10g},{res.heights[i]:.10g},{lam:.10g},"
+                             f"{2 * math.pi / lam:.10g},{sig[i, m, j]:.10g},"
+                             f"{sig_i[i, m, j]:.10g},{kx:.10g}\n")
     with open(outdir / "most_unstable.csv", "w") as fh:
-        fh.write("t,h,lambda_max,sigma_max,e_folding_time\n")
-        for t, h, lm, sm in zip(res.times, res.heights, res.lam_max, res.sigma_max, strict=True):
-            tau = 1.0 / sm if sm > 0 else math.inf
-            fh.write(f"{t:.10g},{h:.10g},{lm:.10g},{sm:.10g},{tau:.10g}\n")
+        fh.write("t,h,lambda_max,sigma_max,e_folding_time,kx\n")
+        for i, t in enumerate(res.times):
+            for m, kx in enumerate(res.kx):
+                lm, sm = lmax[i, m], smax[i, m]
+                tau = 1.0 / sm if sm > 0 else math.inf
+                fh.write(f"{t:.10g},{res.heights[i]:.10g},{lm:.10g},{sm:.10g},{tau:.10g},"
+                         f"{kx:.10g}\n")
     plot(res, outdir / "dispersion.png")
 
 
 def plot(res: Scan, path: Path) -> None:
-    """sigma against lambda, one curve per base time, the maxima marked."""
+    """sigma against lambda, one curve per base time, the maxima marked; with several k_x,
+    one panel per base time and one curve per k_x."""
     from feseg.plotting import DPI, _pyplot, time_colours
 
     plt = _pyplot()
+    if res.kx.size > 1:
+        _plot_kx(res, path, plt, DPI)
+        return
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     cols = time_colours(len(res.times))
     for i, t in enumerate(res.times):
@@ -148,9 +200,32 @@ def plot(res: Scan, path: Path) -> None:
     ax.axhline(0.0, color="0.6", lw=0.8)
     ax.set_xlabel(r"wavelength $\lambda$ ($d$)")
     ax.set_ylabel(r"growth rate $\sigma$ ($\sqrt{g/d}$)")
-    ax.set_title("frozen-time linear stability of the column states")
+    kx = f", $k_x$ = {res.kx[0]:g}" if res.kx[0] != 0.0 else ""
+    ax.set_title(f"frozen-time linear stability of the column states{kx}")
     ax.legend(fontsize=8)
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+
+
+def _plot_kx(res: Scan, path: Path, plt: object, dpi: int) -> None:
+    """Re sigma(lambda = 2 pi / k_z): a panel per base time, a curve per k_x."""
+    n = len(res.times)
+    fig, axs = plt.subplots(1, n, figsize=(3.6 * n + 0.8, 3.6), sharey=True, squeeze=False)
+    cols = plt.get_cmap("viridis")(np.linspace(0.0, 0.9, res.kx.size))
+    for i, t in enumerate(res.times):
+        ax = axs[0, i]
+        for m, kx in enumerate(res.kx):
+            ax.semilogx(res.wavelengths, res.sigma_kx[i, m], color=cols[m],
+                        label=f"$k_x$ = {kx:g}")
+            ax.plot(res.lam_max_kx[i, m], res.sigma_max_kx[i, m], "o", color=cols[m], ms=3)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.set_title(f"t = {t:g}, h = {res.heights[i]:.2f}", fontsize=9)
+        ax.set_xlabel(r"cross-slope wavelength $2\pi/k_z$ ($d$)")
+    axs[0, 0].set_ylabel(r"growth rate Re $\sigma$ ($\sqrt{g/d}$)")
+    axs[0, -1].legend(fontsize=7)
+    fig.suptitle(r"oblique modes $e^{i(k_x x + k_z z)}$ of the frozen column states",
+                 fontsize=10)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -160,6 +235,13 @@ def parse_wavelengths(text: str) -> np.ndarray:
         lo, hi, n = text.split(":")
         return np.geomspace(float(lo), float(hi), int(n))
     return np.array([float(v) for v in text.split(",")])
+
+
+def parse_kx(text: str) -> np.ndarray:
+    """A comma list of downslope wavenumbers k_x >= 0 (1/d), '0,0.1,0.3'; duplicates dropped,
+    sorted (k_x < 0 is the mirror image z -> -z of |k_x|: the same Re sigma)."""
+    kx = np.array([float(v) for v in text.split(",")])
+    return np.unique(kx)
 
 
 # ---------------------------------------------------------------------- along the evolution
@@ -286,5 +368,6 @@ def sigma_along(cfg: Config, times: Sequence[float], wavelengths: Sequence[float
 
 
 __all__ = ["ColumnState", "Evolution", "Scan", "column_config", "column_evolution",
-           "cumulative_growth", "parse_wavelengths", "refine_maximum", "rightmost", "scan",
+           "cumulative_growth", "growth_rate", "parse_kx", "parse_wavelengths", "refine_maximum",
+           "rightmost", "scan",
            "set_base_from_column", "sigma_along", "state_at", "write"]

@@ -86,3 +86,33 @@ def test_column_starts_from_a_velocity_profile(tmp_path):
         load_config({**_case("column", handoff=False),
                      "mixture": {"names": ["a"], "density_ratios": [1.0], "composition": [1.0],
                                  "initial_velocity": str(tmp_path / "missing.csv")}})
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="compares 2 ranks with 1")
+def test_width_average_of_the_hand_off_is_the_same_on_two_ranks():
+    """The exact Q2-node width average that starts the column (``nodal_width_average``) on 2
+    ranks equals the serial one. It weights each node by M_i = int v_i, which needs the ghost
+    cells' contributions summed onto the owned nodes: without that reverse scatter the weights
+    of the nodes on the partition boundary were short (here the weights sum to less than the
+    area; the averages themselves stay right when the partition cuts along a level)."""
+    from feseg.cross_section import CrossSectionModel
+
+    cfg = load_config(_case())
+    world = MPI.COMM_WORLD
+    par = CrossSectionModel(cfg, world, prefix="wavg_par_")
+    par.set_initial_state(cfg)
+    got = par.nodal_width_average(par.w.x.array)
+    # the gathered weights are a partition of unity: they sum to the section's area h W
+    weights = par._level_weights(2, 0)[2]
+    if world.rank == 0:
+        assert weights.sum() == pytest.approx(par.h * par.width, rel=1e-12)
+    if world.rank == 0:
+        ser = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="wavg_ser_")
+        ser.set_initial_state(cfg)
+        ref = ser.nodal_width_average(ser.w.x.array)
+        assert set(got) == set(ref)
+        for key, val in ref.items():
+            np.testing.assert_allclose(got[key], val, rtol=1e-12, atol=1e-14, err_msg=key)
+        # the perturbed start is not z-invariant, so the weights matter
+        assert np.ptp(ref["f_light"]) > 0.5

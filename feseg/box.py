@@ -1,0 +1,155 @@
+"""The 3D periodic box of the chute: x downslope (periodic, length L), y normal to the base
+(0 <= y <= h(t)), z cross-slope (periodic, width W, or free-slip walls): the paper's DEM box.
+
+This is :class:`feseg.cross_section.CrossSectionModel` on a hexahedral mesh spanning
+(x, y, z): the same mixed space (u Q2 with its three components, p Q1, f_1..f_{N-1} Q2), the
+same closures and weak form (:mod:`feseg.mixture_flow`, now with x-derivatives), the same
+boundary conditions (no slip at the base, a free-slip lid whose mean pressure is the gauge) and
+the same stepper. Only the mesh, the periodic directions (x always, z with periodic sides; the
+edges where both meet map straight to the (lo, lo) corner line, :mod:`feseg.periodic`), the
+initial interface displacement eta(x, z) and two diagnostics are new:
+
+    ke_kx0 = rho/2 int |<u_p>_x|^2 dV,   ke_kx_nonzero = rho/2 int |u_p - <u_p>_x|^2 dV,
+
+the energy of the in-plane motion u_p = (u_y, u_z) in the downslope-invariant (k_x = 0) modes
+and in all others, with <.>_x the average along x and rho the mean bulk density. Evaluated with
+the lumped Q2 mass (the tensor-product Simpson rule on the nodes), so the split is exact in the
+discrete sense: ke_kx0 + ke_kx_nonzero = rho/2 sum_i M_i |u_p,i|^2, both >= 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from mpi4py import MPI
+
+import numpy as np
+import ufl
+from dolfinx import fem, la, mesh
+
+from feseg import initial
+from feseg.cross_section import CrossSectionModel, cells_z
+from feseg.mixture_flow import GranularMixture, Mixture
+from feseg.params import Config
+
+MESH_AXES = ("x", "y", "z")
+
+__all__ = ["BoxModel", "box_mesh", "cells_x"]
+
+
+def box_mesh(comm: MPI.Comm, n: tuple[int, int, int], length: float, h: float, width: float,
+             grading: float) -> mesh.Mesh:
+    """Hexahedra on [0, L] x [0, h] x [0, W] (coordinates (x, y, z)), graded toward the surface
+    in y with the map of :func:`feseg.chute.interval_mesh`."""
+    msh = mesh.create_box(comm, [np.zeros(3), np.array([length, h, width])], list(n),
+                          mesh.CellType.hexahedron, ghost_mode=mesh.GhostMode.shared_facet)
+    if grading > 0:
+        xi = msh.geometry.x[:, 1] / h
+        msh.geometry.x[:, 1] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
+    return msh
+
+
+def cells_x(cfg: Config) -> int:
+    """numerics.cells_x, or (0) cells of aspect ~1 at the mean y spacing."""
+    n = cfg["numerics.cells_x"]
+    if n:
+        return n
+    return max(2, round(cfg["domain.length"] / (cfg["chute.h_min"] / cfg["numerics.cells"])))
+
+
+class BoxModel(CrossSectionModel):
+    """The cross-section's model on the 3D periodic box (module docstring)."""
+
+    MESH_AXES = MESH_AXES
+
+    def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
+                 prefix: str = "feseg_box_", source=None,
+                 physics: Callable[..., Mixture] = GranularMixture):
+        """As :class:`~feseg.cross_section.CrossSectionModel`, on ``domain.length`` x h x
+        ``domain.width`` with ``numerics.cells_x`` x ``cells`` x ``cells_z`` hexahedra."""
+        self.length = cfg["domain.length"]
+        self.nx = cells_x(cfg)
+        super().__init__(cfg, comm, prefix=prefix, source=source, physics=physics)
+
+    # ------------------------------------------------------------------ geometry
+    def _make_mesh(self, nu: dict) -> mesh.Mesh:
+        """The hexahedral box of :func:`box_mesh`."""
+        return box_mesh(self.comm, (self.nx, nu["cells"], cells_z(self.cfg)), self.length,
+                        self.h_ref, self.width, nu["surface_grading"])
+
+    @property
+    def lid_area(self) -> float:
+        """The measure of the lid, L W."""
+        return self.length * self.width
+
+    def _periodic_directions(self) -> list[tuple[int, float, float]]:
+        """x always; z with periodic sides."""
+        return [(0, 0.0, self.length), *super()._periodic_directions()]
+
+    def _horizontal_extent(self) -> dict[int, tuple[float, float]]:
+        """{coordinate: (lo, hi)} of x and z."""
+        return {0: (0.0, self.length), self.iz: (0.0, self.width)}
+
+    def interface_displacement(self, x: np.ndarray) -> np.ndarray:
+        """eta(x, z) (:func:`feseg.initial.interface_displacement_xz`)."""
+        return initial.interface_displacement_xz(self.cfg, x[0], x[self.iz])
+
+    def _snapshot_nodes(self, X: np.ndarray) -> np.ndarray:
+        """The y-z slice at x = 0 (the plane of the paper's DEM snapshots)."""
+        return np.isclose(X[:, 0], 0.0)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _build_diagnostics(self) -> None:
+        """The section's diagnostics plus the mean bulk density and the k_x split."""
+        super()._build_diagnostics()
+        self._keys.append("rho_b")
+        self._scalar_forms.append(fem.form(self._cl_out["rho_b"] * self.dx))
+        self._build_line_sums()
+
+    def _build_line_sums(self) -> None:
+        """The lumped Q2 mass M_i of the owned velocity nodes and the global index of their
+        downslope line (y, z), for the x-averages of :meth:`kx_energies`."""
+        V0, _ = self.W.sub(0).collapse()
+        n = V0.dofmap.index_map.size_local
+        ones = ufl.as_vector([1.0, 0.0, 0.0])
+        M = fem.assemble_vector(fem.form(ufl.dot(ones, ufl.TestFunction(V0)) * ufl.dx))
+        M.scatter_reverse(la.InsertMode.add)  # the ghosts' contributions to the owned nodes
+        self._M = M.array.reshape(-1, 3)[:n, 0].copy()
+        X = V0.tabulate_dof_coordinates()[:n]
+        key = np.round(X[:, [self.iy, self.iz]] / self.h_ref, 9)
+        keys = self.comm.allgather(np.unique(key, axis=0))
+        lines = np.unique(np.concatenate(keys), axis=0)
+        _, inv = np.unique(np.concatenate([lines, key]), axis=0, return_inverse=True)
+        self._line = inv.ravel()[lines.shape[0]:]
+        self._n_lines = lines.shape[0]
+        self._n_u = n
+
+    def kx_energies(self, rho: float) -> tuple[float, float]:
+        """(ke_kx0, ke_kx_nonzero) of ``w_tmp`` (module docstring); collective."""
+        up = self.w_tmp.x.array[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
+        loc = np.empty((3, self._n_lines))
+        loc[0] = np.bincount(self._line, self._M, self._n_lines)
+        for c in (0, 1):
+            loc[1 + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
+        tot = np.array([float(self._M @ (up**2).sum(axis=1))])
+        glob, gtot = np.empty_like(loc), np.empty_like(tot)
+        self.comm.Allreduce(loc, glob, op=MPI.SUM)
+        self.comm.Allreduce(tot, gtot, op=MPI.SUM)
+        scale = 0.5 * rho * self.h / self.h_ref
+        e_all = scale * gtot[0]
+        e0 = scale * float(((glob[1] ** 2 + glob[2] ** 2) / glob[0]).sum())
+        return e0, max(e_all - e0, 0.0)
+
+    def diagnostic_columns(self) -> list[str]:
+        """The section's columns plus ke_kx0 and ke_kx_nonzero."""
+        cols = super().diagnostic_columns()
+        i = cols.index("ke_plane") + 1
+        return [*cols[:i], "ke_kx0", "ke_kx_nonzero", *cols[i:]]
+
+    def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
+        """The section's scalars (plane averages over x and z) plus the k_x split of ke."""
+        out = super().scalars(state)
+        v = self._last_integrals
+        out["ke_kx0"], out["ke_kx_nonzero"] = self.kx_energies(v["rho_b"] / v["area"])
+        return out
+

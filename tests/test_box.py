@@ -1,0 +1,179 @@
+"""The 3D periodic box (:mod:`feseg.box`): the x- and z-invariant box is the 1D column, the
+x-invariant box is the cross-section, species are conserved, the k_x energy split is exact, and
+2 ranks give the serial result.
+
+Every box test runs with ``numerics.quadrature_degree = 4`` (one compiled form for all of them:
+the Q2 hexahedral Jacobian with the full mu(I) tensor costs 12 ms a cell at the default degree 8
+and 2.8 ms at 4) on a few cells."""
+
+import copy
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+
+from feseg.params import ConfigError, load_config
+from feseg.run import simulate
+
+Q = 4  # the quadrature degree of every run here
+
+
+def _case(kind: str, **over) -> dict:
+    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                       "composition": [0.5, 0.5]},
+           "domain": {"kind": kind, "length": 10.0, "width": 10.0},
+           "numerics": {"cells": 8, "cells_z": 2, "cells_x": 2, "t_end": 10.0,
+                        "quadrature_degree": Q},
+           "output": {"every": 2.0, "progress_every_s": 0.0, "profile_times": [],
+                      "xdmf_every": 1e9, "checkpoint_every": 1e9}}
+    for key, v in over.items():
+        sec, k = key.split("__")
+        cfg.setdefault(sec, {})[k] = v
+    return cfg
+
+
+def _run(cfg: dict, prefix: str, comm: MPI.Comm = MPI.COMM_SELF, outdir=None):
+    return simulate(load_config(copy.deepcopy(cfg)), outdir, comm=comm, progress=False,
+                    prefix=prefix)
+
+
+def test_x_and_z_invariant_box_is_the_column():
+    """The same closures on the same y mesh: over t = 0..10 (the flow starts from rest) h,
+    v_avg and y_com agree with the column's to 1e-4 relative (the issue's tolerance; the
+    difference is that of the pressure discretisations, Q1 saddle point against sigma_yy in
+    P2, as for the cross-section), and the state stays invariant in x and z."""
+    col = _run(_case("column"), "boxinv_col_")
+    box = _run(_case("box"), "boxinv_box_")
+    assert len(col.rows) == len(box.rows) == 6
+    worst = {}
+    for a, b in zip(col.rows, box.rows, strict=True):
+        for key in ("h", "v_avg", "ycom_light", "ycom_heavy"):
+            assert b[key] == pytest.approx(a[key], rel=1e-4, abs=1e-12), (a["t"], key)
+            worst[key] = max(worst.get(key, 0.0), abs(b[key] / a[key] - 1) if a[key] else 0.0)
+    print("\nbox vs column, worst relative differences:", worst)
+    m = box.model
+    arr = m.w.x.array
+    for sub in (0, 1, 2):
+        V, idx = m.W.sub(sub).collapse()
+        y = np.round(V.tabulate_dof_coordinates()[:, 1], 9)
+        vals = arr[np.asarray(idx)].reshape(y.size, -1)
+        for level in np.unique(y):
+            assert np.ptp(vals[y == level], axis=0).max() < 1e-10, (sub, level)
+    u = arr[m.idx_u].reshape(-1, 3)
+    assert np.abs(u[:, 2]).max() < 1e-12 and np.abs(u[:, 1]).max() < 1e-5
+    # no motion varies along x: the k_x != 0 energy is round-off
+    last = box.rows[-1]
+    assert last["ke_kx_nonzero"] <= 1e-20 + 1e-12 * last["ke_kx0"]
+
+
+def _overturn(kind: str, prefix: str, comm: MPI.Comm = MPI.COMM_SELF, t_end: float = 40.0,
+              **over):
+    over = {"numerics__cells": 6, "numerics__cells_z": 4, "output__every": 10.0, **over}
+    cfg = _case(kind, numerics__t_end=t_end, **over)
+    cfg["mixture"]["initial"] = "light-near-base"
+    cfg["mixture"]["interface_width"] = 2.0
+    cfg["rheology"] = {"pressure_min": 0.5}  # the lid carries tension in the overturn
+    cfg["mixture"].setdefault("perturbation", {"amplitude": 0.5, "mode": 1})
+    return _run(cfg, prefix, comm)
+
+
+@pytest.mark.slow
+def test_x_invariant_box_is_the_cross_section():
+    """A z-mode of the light-near-base start in a box 2 cells long: the box keeps it
+    x-invariant and reproduces the cross-section on the same y-z mesh (the x-derivatives of an
+    x-invariant field vanish exactly, so the discrete problems are the same) to the Newton
+    tolerance: in-plane energy, mode amplitude and y_com to 1e-8 relative (measured 2.8e-10
+    in ke_plane, 1e-12 and less in the others). Without SUPG: its
+    tau sees the downslope velocity u_x, which advects along x in the box and not in the
+    section, so the stabilised problems differ (measured with SUPG: 5.7e-5 in f_min, 1.2e-6
+    in the mode amplitude)."""
+    tight = {"numerics__stabilisation": "none"}
+    sec = _overturn("cross-section", "boxsec_sec_", **tight)
+    box = _overturn("box", "boxsec_box_", **tight)
+    assert len(sec.rows) == len(box.rows)
+    L = 10.0  # the box's ke_plane integrates over its length, the section's per unit length
+    worst = {}
+    for a, b in zip(sec.rows, box.rows, strict=True):
+        b = {**b, "ke_plane": b["ke_plane"] / L}
+        for key in ("h", "v_avg", "ycom_light", "amp_light_1", "f_min", "ke_plane"):
+            worst[key] = max(worst.get(key, 0.0), abs(b[key] - a[key]) / abs(a[key]))
+    print("\nbox vs cross-section, worst relative differences:", worst)
+    for a, b in zip(sec.rows, box.rows, strict=True):
+        for key in ("h", "v_avg", "ycom_light", "amp_light_1", "f_min"):
+            assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+        assert b["ke_plane"] / L == pytest.approx(a["ke_plane"], rel=1e-8), a["t"]
+        assert b["ke_kx_nonzero"] <= 1e-12 * b["ke_kx0"]
+    assert box.rows[-1]["ke_plane"] > 10 * box.rows[1]["ke_plane"]  # it is overturning
+
+
+#: a seeded random interface of oblique modes on 4 x 4 x 4 cells, with the Jacobian (and its
+#: LU) reused over 3 Newton iterations and across steps: 28 s instead of 61 s
+OBLIQUE = {"numerics__cells_x": 4, "numerics__cells": 4, "output__every": 2.0,
+           "numerics__jacobian_lag": 3, "numerics__jacobian_lag_persists": True,
+           "mixture__perturbation": {"amplitude": 0.5, "mode": 0, "seed": 3}}
+
+
+@pytest.mark.slow
+def test_oblique_start_conserves_species_and_splits_its_energy():
+    """A seeded random interface with downslope and cross-slope modes: both k_x = 0 and
+    k_x != 0 motions appear, the split is exact (ke_kx0 + ke_kx_nonzero = the lumped-mass
+    energy, checked against an independent evaluation), and the inventories stay constant."""
+    res = _overturn("box", "boxobl_", t_end=4.0, **OBLIQUE)
+    rows = res.rows
+    # measured at t = 4: 8.3e-8 and 6.8e-8
+    assert rows[-1]["ke_kx_nonzero"] > 0.1 * rows[-1]["ke_kx0"] > 0
+    for name in ("light", "heavy"):
+        m = np.array([r[f"mean_f_{name}"] for r in rows])
+        np.testing.assert_allclose(m, m[0], rtol=1e-10, atol=0)
+    # the split against a direct evaluation: x-average per (y, z) line of the nodal values
+    m = res.model
+    m.w_tmp.x.array[:] = m.w.x.array
+    V, idx = m.W.sub(0).collapse()
+    X = V.tabulate_dof_coordinates()
+    u = m.w.x.array[np.asarray(idx)].reshape(-1, 3)[:, 1:]
+    e0, e1 = m.kx_energies(1.0)
+    lines = {}
+    for i, key in enumerate(map(tuple, np.round(X[:, 1:], 9))):
+        lines.setdefault(key, []).append(i)
+    Mi = m._M
+    tot = 0.5 * m.h / m.h_ref * float(Mi @ (u**2).sum(axis=1))
+    ref0 = 0.5 * m.h / m.h_ref * sum(
+        float(((Mi[ix, None] * u[ix]).sum(axis=0) ** 2).sum() / Mi[ix].sum())
+        for ix in map(np.array, lines.values()))
+    assert e0 == pytest.approx(ref0, rel=1e-12)
+    assert e0 + e1 == pytest.approx(tot, rel=1e-12)
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="compares 2 ranks with 1")
+def test_two_ranks_give_the_serial_box():
+    world = MPI.COMM_WORLD
+    ref = _overturn("box", "boxmpi_ser_", MPI.COMM_SELF, t_end=4.0, **OBLIQUE).rows \
+        if world.rank == 0 else None
+    par = _overturn("box", "boxmpi_par_", world, t_end=4.0, **OBLIQUE).rows
+    if world.rank == 0:
+        assert len(par) == len(ref)
+        for a, b in zip(ref, par, strict=True):
+            for key in ("h", "v_avg", "ycom_light", "ke_plane", "ke_kx0", "ke_kx_nonzero",
+                        "steps"):
+                assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+
+
+@pytest.mark.parametrize("key,value", [
+    ("domain.length", 0.0), ("domain.length", "long"), ("numerics.cells_x", 1),
+    ("numerics.cells_x", 2.5),
+])
+def test_bad_box_input_names_the_key(key, value):
+    cfg = _case("box")
+    sec, k = key.split(".")
+    cfg[sec][k] = value
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config(cfg)
+
+
+def test_random_oblique_start_needs_periodic_sides():
+    cfg = _case("box", domain__sides="free-slip",
+                mixture__perturbation={"amplitude": 0.5, "mode": 0})
+    with pytest.raises(ConfigError, match=r"mixture\.perturbation\.mode"):
+        load_config(cfg)
