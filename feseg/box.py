@@ -98,6 +98,24 @@ class BoxModel(CrossSectionModel):
         """The y-z slice at x = 0 (the plane of the paper's DEM snapshots)."""
         return np.isclose(X[:, 0], 0.0)
 
+    def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+        """The section's y-z slice at x = 0 (keys y, z, u_y, u_z, f_i) plus the x-y slice at
+        z = 0 (keys xy_x, xy_y, xy_u_x, xy_u_y, xy_f_i): the two planes of the paper's DEM
+        snapshots, gathered on rank 0 (None elsewhere). Collective."""
+        out = super().snapshot(state)  # also evaluates u and f_i on the Q1 nodes
+        n = self._n_owned
+        X = self.V1.tabulate_dof_coordinates()[:n]
+        keep = np.isclose(X[:, self.iz], 0.0)
+        uv = self.out_funcs["u"].x.array.reshape(-1, 3)[:n][keep]
+        data = {"xy_x": X[keep, 0], "xy_y": X[keep, self.iy], "xy_u_x": uv[:, 0],
+                "xy_u_y": uv[:, 1]}
+        for name in self.cfg.names:
+            data[f"xy_f_{name}"] = self._prof_funcs[f"f_{name}"].x.array[:n][keep]
+        gathered = {k: self.comm.gather(np.ascontiguousarray(v), root=0) for k, v in data.items()}
+        if self.comm.rank != 0:
+            return None
+        return {**out, **{k: np.concatenate(v) for k, v in gathered.items()}}
+
     # ------------------------------------------------------------------ diagnostics
     def _build_diagnostics(self) -> None:
         """The section's diagnostics plus the mean bulk density and the k_x split."""

@@ -177,3 +177,24 @@ def test_random_oblique_start_needs_periodic_sides():
                 mixture__perturbation={"amplitude": 0.5, "mode": 0})
     with pytest.raises(ConfigError, match=r"mixture\.perturbation\.mode"):
         load_config(cfg)
+
+
+@pytest.mark.parametrize("solver", ["schur-lu"])
+def test_the_block_preconditioner_gives_the_direct_solution(solver):
+    """The box through FGMRES with the fieldsplit Schur preconditioner (selfp; the
+    velocity-transport block by LU) reproduces the LU run over the first steps of the
+    light-near-base start: the same steps, y_com and in-plane energy to 1e-6 relative (Krylov
+    rtol 1e-8 inside Newton converged to 1e-9), with its Krylov iterations reported (measured:
+    1024 for 83 Newton iterations). ``schur-gamg`` (one GAMG V-cycle on that block) does not
+    converge in 3D yet: DIVERGED_LINEAR_SOLVE at t = 0.002 (docs/box-3d.md)."""
+    over = {"numerics__cells": 4, "output__every": 0.5}
+    ref = _overturn("box", "boxlu_", t_end=1.0, **over)
+    it = _overturn("box", f"box{solver}_", t_end=1.0, numerics__linear_solver=solver, **over)
+    assert len(ref.rows) == len(it.rows) == 3
+    for a, b in zip(ref.rows, it.rows, strict=True):
+        assert b["steps"] == a["steps"]
+        for key in ("h", "v_avg", "ycom_light", "ke_plane"):
+            assert b[key] == pytest.approx(a[key], rel=1e-6, abs=1e-14), (a["t"], key)
+    last = it.rows[-1]
+    assert last["linear_its"] > 2 * last["newton_its"]
+    print(f"\n{solver}: {last['newton_its']} Newton, {last['linear_its']} Krylov iterations")
