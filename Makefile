@@ -16,8 +16,10 @@ demo: setup
 
 test: setup test-serial test-mpi
 
+# the serial pass on two worker processes (pytest-xdist; one file per worker at a time, so
+# module fixtures and compiled forms are reused within a file); the MPI pass on 2 ranks
 test-serial: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 test-mpi: setup
 	$(MPIEXEC) -n 2 $(PY) -m mpi4py -m pytest -q -m mpi tests

@@ -15,6 +15,10 @@ splits the wall time of :func:`feseg.run.simulate` into
   check, mesh rescaling, set-up of each step).
 
 ``--pyinstrument`` also prints pyinstrument's call tree (pyinstrument must be installed).
+``--outputs`` instead runs the demo case as ``feseg run`` does (default outputs, an output folder)
+and splits the CPU time of its outputs (diagnostics rows, profile sets, XDMF frames, flushes,
+checkpoints, the interpolating polynomial) by timing those functions (thread CPU seconds, a
+timer around each call: ~1 us per call of overhead, no profiler).
 ``--lu mumps`` replaces feseg's choice of direct solver (PETSc's own LU in serial) by another
 factorisation package, through a :class:`~feseg.chute.ChuteModel` subclass passed as
 ``model_class`` (it sets the LU package of the SNES's PC after set-up): an experiment for the
@@ -103,6 +107,65 @@ def profile(cells: int, degree: int, tol: float, every: float = 10.0,
     return out
 
 
+#: the output parts of ``--outputs``: (label, module, class or None, function)
+OUTPUT_PARTS = [
+    ("diagnostics rows", "feseg.recorder", "Recorder", "_diag_row"),
+    ("  of which ChuteModel.scalars", "feseg.chute", "ChuteModel", "scalars"),
+    ("  ChuteModel.profiles (f rows and profile sets)", "feseg.chute", "ChuteModel", "profiles"),
+    ("  of which density_inversion", "feseg.recorder", None, "density_inversion"),
+    ("  of which DiagnosticsCSV.write", "feseg.output", "DiagnosticsCSV", "write"),
+    ("raw and averaged profiles", "feseg.recorder", "Recorder", "_profile"),
+    ("XDMF frames (queue)", "feseg.recorder", "Recorder", "_queue_frame"),
+    ("flushes at checkpoints", "feseg.recorder", "Recorder", "flush"),
+    ("  of which fields.h5/.xdmf", "feseg.output", "FieldsXDMF", "flush"),
+    ("checkpoint writes", "feseg.checkpoint", None, "write"),
+    ("interpolating polynomial (outputs and predictor)", "feseg.stepper", "History",
+     "polynomial"),
+    ("close (last flush)", "feseg.recorder", "Recorder", "close"),
+]
+
+
+def output_parts(config: str) -> list[tuple[str, int, float]]:
+    """Run ``config`` with its outputs into a temporary folder (after a warm-up run) and
+    return (label, calls, thread CPU seconds) of each part of :data:`OUTPUT_PARTS`, then
+    feseg's own split (set-up, solve, outputs: wall seconds of run_summary.json)."""
+    import functools
+    import importlib
+    import tempfile
+
+    from feseg.params import load_config as load
+
+    cfg = load(config)
+    with tempfile.TemporaryDirectory() as tmp:
+        simulate(cfg, f"{tmp}/warm", comm=MPI.COMM_SELF, progress=False)
+        acc = {label: [0, 0.0] for label, *_ in OUTPUT_PARTS}
+        undo = []
+        for label, mod, cls, fn in OUTPUT_PARTS:
+            owner = importlib.import_module(mod)
+            owner = getattr(owner, cls) if cls else owner
+            orig = getattr(owner, fn)
+
+            def timed(*a, _f=orig, _e=acc[label], **k):
+                t = time.thread_time()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    _e[0] += 1
+                    _e[1] += time.thread_time() - t
+
+            setattr(owner, fn, functools.wraps(orig)(timed))
+            undo.append((owner, fn, orig))
+        try:
+            res = simulate(cfg, f"{tmp}/run", comm=MPI.COMM_SELF, progress=False)
+        finally:
+            for owner, fn, orig in undo:
+                setattr(owner, fn, orig)
+    s = res.stats
+    rows = [(label, n, t) for label, (n, t) in acc.items()]
+    return [*rows, ("feseg: set-up + JIT (wall)", 1, s.setup_s),
+            ("feseg: solve (wall)", 1, s.solve_s), ("feseg: outputs (wall)", 1, s.output_s)]
+
+
 def main() -> None:
     """CLI (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -112,7 +175,16 @@ def main() -> None:
     ap.add_argument("--pyinstrument", action="store_true")
     ap.add_argument("--top", action="store_true", help="print cProfile's top functions")
     ap.add_argument("--lu", default=None, help="LU package instead of feseg's (e.g. mumps)")
+    ap.add_argument("--outputs", nargs="?", const="demos/configs/binary_r2_25deg_mixed.toml",
+                    default=None, metavar="CONFIG",
+                    help="split the output time of CONFIG run with its outputs (default: the "
+                    "demo case)")
     args = ap.parse_args()
+    if args.outputs:
+        print("| part | calls | CPU (ms) | per call (us) |\n|---|---|---|---|")
+        for label, n, t in output_parts(args.outputs):
+            print(f"| {label} | {n} | {1e3 * t:.1f} | {1e6 * t / max(n, 1):.1f} |")
+        return
     print("| cells | steps | Newton | solve (s) | assembly | PETSc (LU) | Python | "
           "outputs (s, not in solve) | per Newton it (ms) |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -2,11 +2,26 @@
 
 The binary wheel ``dolfinx-solver-real`` ships its own MPI; ``dolfinx_solver`` must be
 imported before ``dolfinx`` or ``petsc4py`` so that ``libmpi.so.12`` is found.
+
+Importing feseg imports DOLFINx (NumPy, UFL, FFCx, PETSc): ~60 000 Python objects (modules,
+classes, functions) that live as long as the process. The cyclic garbage collector is paused
+while they are made (its collections during these imports are wasted work). The command line
+(:func:`feseg.cli.main`) then freezes them (:func:`gc.freeze`), so that no later collection walks
+them again: together ~0.1 s of the ~2 s of `feseg run` (benchmarks/results/whole_process_1d.md).
+A library import does not freeze: in a notebook that would also freeze the user's objects.
 """
 
-import dolfinx_solver  # noqa: F401  (must come first: loads the bundled MPI/PETSc)
+import gc
 
-import dolfinx
+_gc_enabled = gc.isenabled()
+gc.disable()
+try:
+    import dolfinx_solver  # noqa: F401  (must come first: loads the bundled MPI/PETSc)
+
+    import dolfinx
+finally:
+    if _gc_enabled:
+        gc.enable()
 
 __version__ = "0.1.0"
 

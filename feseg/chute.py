@@ -37,6 +37,7 @@ import dolfinx
 import dolfinx.fem.petsc
 import numpy as np
 import ufl
+from dolfinx import cpp as _cpp
 from dolfinx import fem, mesh
 
 from feseg import initial, kinematics, rheology, segregation
@@ -67,6 +68,34 @@ class Closures:
     sigma: object
     inv_eta: object
     fluxes: list  # J_i for the N-1 unknown species
+
+
+@dataclass
+class _PointTerms:
+    """A vector form whose entries are the quadrature-point terms of n functionals
+    (:meth:`ChuteModel._build_scalar_vector`), with its vector and the terms' order."""
+
+    form: fem.Form
+    b: np.ndarray
+    idx: np.ndarray | None  # (terms, n) indices into b, None: b is already in that order
+    n: int
+    terms: int  # quadrature points of this rank's owned cells
+
+    def integrals(self) -> np.ndarray:
+        """The n local (this rank's) integrals: the terms summed in order."""
+        b, n = self.b, self.n
+        b[:] = 0.0
+        form = self.form._cpp_object  # fem.assemble_vector without its dispatch
+        _cpp.fem.assemble_vector(b, form, _cpp.fem.pack_constants(form),
+                                 _cpp.fem.pack_coefficients(form))
+        if not self.terms:
+            return np.zeros(n)
+        terms = b[: self.terms * n].reshape(-1, n) if self.idx is None else b[self.idx]
+        # the running sum of assemble_scalar, term after term: a reduction along the slow axis
+        # of a C-ordered array adds row by row (no pairwise summation), and starting from -0.0
+        # keeps the first term as it is (as np.cumsum(terms, axis=0)[-1], bit for bit, also the
+        # sign of a zero; half the time)
+        return np.add.reduce(terms, axis=0, initial=-0.0)
 
 
 def illposed_indicator(I: object, window: tuple[float, float], regularisation: str) -> object:
@@ -380,10 +409,10 @@ class ChuteModel(SteppedModelMixin):
         integrands = [1.0, cl.u[0], cl.phi, self.illposed_indicator(cl.I)]
         for fi in cl.f:
             integrands += [cl.phi * fi, y * cl.phi * fi, fi]
-        # mean_packing_fraction assembles the length (0) and phi (2) integrals one by one
-        self._scalar_forms = [fem.form(F) for F in (1.0 * dx(domain=self.msh), cl.u[0] * dx,
-                                                     cl.phi * dx)]
-        self._build_scalar_vector(integrands, dx)
+        self._scalar_vector = self._build_scalar_vector(integrands, dx)
+        # the layer height (mean_packing_fraction, in the step loop): the length and phi alone
+        self._phi_vector = self._build_scalar_vector([1.0, cl.phi], dx)
+        self._species_keys = [(f"ycom_{n}", f"mean_f_{n}") for n in self.cfg.names]
         # vertex values of the profile fields
         self.V1 = fem.functionspace(self.msh, ("Lagrange", 1))
         fields = {"v_x": cl.u[0], "P": cl.P, "tau": cl.tau_xy, "I": cl.I, "phi": cl.phi,
@@ -402,6 +431,10 @@ class ChuteModel(SteppedModelMixin):
             self.xi = cat[self._order]
         else:
             self._order, self.xi = None, None
+        # one rank: the (cell, point) row of every vertex in depth order, so that a depth-sorted
+        # profile is one fancy index into the evaluated Expression (no gather, no concatenate)
+        self._depth_src = (self._prof_last[:n_owned][self._order] if self.comm.size == 1
+                           else None)
         # the top velocity dof for v_surface: the cell and point whose value it holds
         top = np.flatnonzero(np.isclose(xi, 1.0))
         self._top = int(top[0]) if top.size else -1
@@ -410,8 +443,8 @@ class ChuteModel(SteppedModelMixin):
             self._top_cell = self._prof_cells[cell: cell + 1]
             self._top_point = point
 
-    def _build_scalar_vector(self, integrands: list, dx: ufl.Measure) -> None:
-        """The functionals int g_j dy of :meth:`scalars` as ONE linear form sum_j g_j v_j dx,
+    def _build_scalar_vector(self, integrands: list, dx: ufl.Measure) -> _PointTerms:
+        """The functionals int g_j dy of ``integrands`` as ONE linear form sum_j g_j v_j dx,
         v a vector test function of the quadrature element of ``dx``: its vector holds every
         quadrature-point term (weight, |J| and g_j), and summing them in order, cell by cell
         and point by point, repeats what ``assemble_scalar`` of each g_j dx adds up (the same
@@ -420,27 +453,18 @@ class ChuteModel(SteppedModelMixin):
         Q = fem.functionspace(self.msh, basix.ufl.quadrature_element(
             self.msh.basix_cell(), value_shape=(n,), degree=deg))
         v = ufl.TestFunction(Q)
-        self._scalar_vector = fem.form(sum(g * v[j] for j, g in enumerate(integrands)) * dx)
+        form = fem.form(sum(g * v[j] for j, g in enumerate(integrands)) * dx)
         im = Q.dofmap.index_map
-        self._scalar_b = np.zeros((im.size_local + im.num_ghosts) * Q.dofmap.index_map_bs)
+        b = np.zeros((im.size_local + im.num_ghosts) * Q.dofmap.index_map_bs)
         n_cells = self.msh.topology.index_map(self.msh.topology.dim).size_local
         dm = np.asarray(Q.dofmap.list)[:n_cells]  # (owned cells, points), in assembly order
         idx = (dm[:, :, None] * n + np.arange(n)).reshape(-1, n)
         contiguous = np.array_equal(idx.ravel(), np.arange(idx.size))
-        self._scalar_idx = None if contiguous else idx
-        self._scalar_n, self._scalar_terms = n, idx.shape[0]
+        return _PointTerms(form, b, None if contiguous else idx, n, idx.shape[0])
 
     def _scalar_integrals(self) -> np.ndarray:
-        """The local (this rank's) integrals of :meth:`_build_scalar_vector`, in order."""
-        b, n = self._scalar_b, self._scalar_n
-        b[:] = 0.0
-        fem.assemble_vector(b, self._scalar_vector)
-        if self._scalar_idx is None:
-            terms = b[: self._scalar_terms * n].reshape(-1, n)
-        else:
-            terms = b[self._scalar_idx]
-        # cumsum adds in order (no pairwise summation): the running sum of assemble_scalar
-        return np.cumsum(terms, axis=0)[-1] if self._scalar_terms else np.zeros(n)
+        """The local (this rank's) integrals of the diagnostics row (:meth:`scalars`)."""
+        return self._scalar_vector.integrals()
 
     def _build_profile_expression(self, fields: dict) -> None:
         """ONE Expression of every profile field at the V1 interpolation points, and for every
@@ -451,6 +475,9 @@ class ChuteModel(SteppedModelMixin):
         self._prof_col = {n: j for j, n in enumerate(fields)}
         self._prof_expr = fem.Expression(ufl.as_vector(list(fields.values())), pts,
                                          comm=self.comm)
+        # its values are kept per state of w_tmp (_profile_eval): w_tmp must be all it reads
+        if ufl.algorithms.extract_coefficients(self._prof_expr.ufl_expression) != [self.w_tmp]:
+            raise RuntimeError("the profile Expression reads a Function other than w_tmp")
         imap = self.msh.topology.index_map(self.msh.topology.dim)
         self._prof_cells = np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32)
         self._prof_npts = pts.shape[0]
@@ -462,13 +489,41 @@ class ChuteModel(SteppedModelMixin):
             raise RuntimeError("a V1 dof in no local cell")
         self._prof_last = last
         self._prof_buf = np.empty((self._prof_cells.size, self._prof_npts, len(fields)))
+        self._prof_flat = self._prof_buf.reshape(-1, len(fields))
+        self._prof_key: tuple | None = None
+        self._w_tmp_values = self.w_tmp.x.array  # a view of w_tmp's values (the same memory)
+
+    def _profile_key(self) -> tuple[float, bytes, np.ndarray]:
+        """What the profile Expression's values depend on: the grid height (the geometry is
+        x_ref h / h_ref, :meth:`set_height`), the bits of ``w_tmp`` and the packed constants."""
+        consts = _cpp.fem.pack_constants(self._prof_expr._cpp_object)
+        return self.h, self._w_tmp_values.tobytes(), consts
+
+    def _profile_cached(self, key: tuple[float, bytes, np.ndarray]) -> bool:
+        """Are the buffered Expression values those of ``key`` (the same bits)?"""
+        old = self._prof_key
+        return (old is not None and old[0] == key[0] and old[1] == key[1]
+                and old[2] == key[2].tobytes())
+
+    def _profile_eval(self) -> np.ndarray:
+        """The profile Expression on every local cell of ``w_tmp``, shape (cells * points,
+        fields). Evaluated once per state: a diagnostics row, an XDMF frame and a profile set
+        at the same output time (and v_surface after them) share one evaluation."""
+        key = self._profile_key()
+        if not self._profile_cached(key):
+            expr, msh = self._prof_expr._cpp_object, self.msh._cpp_object
+            coeffs = _cpp.fem.pack_coefficients(expr, msh, self._prof_cells)
+            self._prof_key = None  # invalid while the buffer is overwritten
+            _cpp.fem.tabulate_expression(self._prof_buf, expr, key[2], coeffs, msh,
+                                         self._prof_cells)
+            self._prof_key = (key[0], key[1], key[2].tobytes())
+        return self._prof_flat
 
     def _profile_values(self, owned: bool = False) -> np.ndarray:
         """Every profile field at every local (or ``owned``) V1 dof of ``w_tmp``, shape
         (dofs, fields): the values ``out_funcs[n].interpolate`` gives, from one evaluation."""
-        self._prof_expr.eval(self.msh, self._prof_cells, self._prof_buf)
         src = self._prof_last[: self._n_owned] if owned else self._prof_last
-        return self._prof_buf.reshape(-1, len(self._prof_names))[src]
+        return self._profile_eval()[src]
 
     def diagnostic_columns(self) -> list[str]:
         """The diagnostics.csv columns this model's :meth:`scalars` fills (besides t and the
@@ -485,39 +540,50 @@ class ChuteModel(SteppedModelMixin):
         return list(self.out_funcs.values())
 
     def mean_packing_fraction(self, state: np.ndarray) -> float:
-        """mean(phi) = int phi dy / h of a state (for the layer height h_min phi_max / mean phi)."""
+        """mean(phi) = int phi dy / h of a state (for the layer height h_min phi_max / mean phi):
+        the length and phi integrals in one assembly (the numbers of one ``assemble_scalar``
+        each, bit for bit). Collective."""
         self.w_tmp.x.array[:] = state
-        loc = np.array([fem.assemble_scalar(self._scalar_forms[k]) for k in (0, 2)], dtype=float)
+        glob = self._sum_ranks(self._phi_vector.integrals())
+        return float(glob[1] / glob[0])
+
+    def _sum_ranks(self, loc: np.ndarray) -> np.ndarray:
+        """``loc`` summed over the ranks (Allreduce; on one rank the array itself)."""
+        if self.comm.size == 1:
+            return loc
         glob = np.empty_like(loc)
         self.comm.Allreduce(loc, glob, op=MPI.SUM)
-        return float(glob[1] / glob[0])
+        return glob
 
     def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
         """h, v_avg, v_surface, mean phi and for each species y_com and mean f (from ``w_tmp``).
-        Collective: one assembly, one Allreduce, and v_surface from the top cell alone."""
+        Collective: one assembly, one Allreduce, and v_surface from the profile Expression
+        (already evaluated on this state, or on the top cell alone)."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        vals = self._scalar_integrals()
-        glob = np.empty_like(vals)
-        self.comm.Allreduce(vals, glob, op=MPI.SUM)
-        vals = glob
+        vals = self._sum_ranks(self._scalar_integrals())
         length, vint, phiint, illposed = vals[:4]
         out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length,
                "illposed_fraction": illposed / length}
         vs = float(self._surface_velocity()) if self._top >= 0 else -math.inf
         # a Python float: mpi4py pickles a numpy scalar far more slowly (~50 us)
         out["v_surface"] = vs if self.comm.size == 1 else self.comm.allreduce(vs, op=MPI.MAX)
-        for i, name in enumerate(self.cfg.names):
+        for i, (ycom, mean_f) in enumerate(self._species_keys):
             m0, m1, fint = vals[4 + 3 * i: 7 + 3 * i]
-            out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
-            out[f"mean_f_{name}"] = fint / length
+            out[ycom] = m1 / m0 if m0 > 0 else float("nan")
+            out[mean_f] = fint / length
         return out
 
     def _surface_velocity(self) -> np.float64:
-        """v_x at the top vertex (owned here): the profile Expression on the top cell alone,
-        the value ``out_funcs["v_x"].interpolate`` would give there."""
+        """v_x at the top vertex (owned here), the value ``out_funcs["v_x"].interpolate``
+        would give there: from the profile Expression's values if they are those of this
+        state, else from the Expression on the top cell alone (each cell's values are its own
+        kernel call, so both give the same bits)."""
+        col = self._prof_col["v_x"]
+        if self._profile_cached(self._profile_key()):
+            return self._prof_flat[self._prof_last[self._top], col]
         vals = self._prof_expr.eval(self.msh, self._top_cell)
-        return vals[0, self._top_point, self._prof_col["v_x"]]
+        return vals[0, self._top_point, col]
 
     def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
         """As :meth:`SteppedModelMixin.gather_fields` ({name: [owned values per rank]} on rank
@@ -527,6 +593,9 @@ class ChuteModel(SteppedModelMixin):
         names = self._prof_names if fields is None else [n for n in self._prof_names
                                                           if n in fields]
         cols = [self._prof_col[n] for n in names]
+        if self.comm.size == 1:  # no gather: one fancy index into the evaluated Expression
+            flat, src = self._profile_eval(), self._prof_last[: self._n_owned]
+            return {n: [flat[src, c]] for n, c in zip(names, cols, strict=True)}
         vals = self._profile_values(owned=True)
         blocks = self.gather_owned(vals if len(cols) == vals.shape[1] else vals[:, cols])
         if blocks is None:
@@ -539,10 +608,16 @@ class ChuteModel(SteppedModelMixin):
         plus y; on rank 0 (None elsewhere). Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        data = self.gather_fields(self.out_funcs, fields)
-        if data is None:
-            return None
-        res = {n: np.concatenate(v)[self._order] for n, v in data.items()}
+        if self._depth_src is not None:  # one rank: straight from the Expression, depth-sorted
+            flat, src = self._profile_eval(), self._depth_src
+            names = self._prof_names if fields is None else [n for n in self._prof_names
+                                                              if n in fields]
+            res = {n: flat[src, self._prof_col[n]] for n in names}
+        else:
+            data = self.gather_fields(self.out_funcs, fields)
+            if data is None:
+                return None
+            res = {n: np.concatenate(v)[self._order] for n, v in data.items()}
         res["y"] = self.xi * self.h
         return res
 

@@ -9,6 +9,7 @@ status 2, without a traceback; numerical failures exit with status 3 and keep th
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import sys
 from pathlib import Path
@@ -80,6 +81,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``feseg`` console script."""
+    gc.freeze()  # the imports' long-lived objects: no collection walks them again (feseg/__init__)
     args = _parser().parse_args(argv)
     comm = MPI.COMM_WORLD
     # rejected steps are logged at INFO: shown by default, hidden by --quiet

@@ -41,8 +41,12 @@ class DiagnosticsCSV:
         self._buf: list[list[str]] = []
 
     def write(self, row: dict) -> None:
-        """Queue one row (missing columns are left empty); it reaches the file at :meth:`flush`."""
-        self._buf.append([_fmt(row.get(c, "")) for c in self.columns])
+        """Queue one row (missing columns are left empty); it reaches the file at :meth:`flush`.
+        The cells as :func:`_fmt` writes them (inlined: a call per cell is a third of the
+        time)."""
+        get = row.get
+        self._buf.append([f"{v:.10g}" if isinstance(v, float) else str(v)
+                          for v in [get(c, "") for c in self.columns]])
 
     def flush(self) -> None:
         """Write the queued rows and flush the file."""
@@ -120,6 +124,7 @@ class ProfileStore:
         # the /spacetime datasets, opened once (a lookup by name costs ~0.2 ms)
         st = self._fh["spacetime"]
         self._st = {k: st[k] for k in ("t", "h", *(f"f_{n}" for n in names))}
+        self._kinds: dict[str, h5py.h5g.GroupID] = {}  # /raw, /avg, /snapshots, once opened
 
     def close(self) -> None:
         """Flush and close the file."""
@@ -139,47 +144,85 @@ class ProfileStore:
         self._fh.flush()
 
     def _write_spacetime(self) -> None:
-        """Append the queued rows to the /spacetime datasets."""
-        st = self._st
-        n, k = st["t"].shape[0], len(self._buf)
-        for ds in ("t", "h"):
-            st[ds].resize(n + k, axis=0)
-        st["t"][n:] = [b[0] for b in self._buf]
-        st["h"][n:] = [b[1] for b in self._buf]
+        """Append the queued rows to the /spacetime datasets (each extended, then written as
+        one hyperslab through h5py's low-level calls: a third of the time of ``resize`` and
+        slice assignment, the same datasets)."""
+        st, buf = self._st, self._buf
+        n = st["t"].shape[0]
+        blocks = {"t": np.array([b[0] for b in buf], dtype=float),
+                  "h": np.array([b[1] for b in buf], dtype=float)}
         for i, name in enumerate(self.names):
-            ds = st[f"f_{name}"]
-            ds.resize(n + k, axis=0)
-            ds[n:] = np.array([b[2][i] for b in self._buf])
-        self._buf.clear()
+            blocks[f"f_{name}"] = np.array([b[2][i] for b in buf], dtype=float)
+        for ds, block in blocks.items():
+            _append_rows(st[ds], n, block)
+        buf.clear()
 
     def write_profile(self, kind: str, t: float, data: dict[str, np.ndarray],
                       n_avg: int = 1) -> None:
-        """Write one profile set under /raw, /avg or /snapshots (on disk at the next flush)."""
-        fh = self._fh
-        grp = fh.require_group(kind)
-        key = f"{len(grp):03d}"
-        g = grp.create_group(key)
-        g.attrs["t"] = t
-        g.attrs["snapshots"] = n_avg
+        """Write one profile set under /raw, /avg or /snapshots (on disk at the next flush):
+        ``require_group(kind).create_group(key)``, two attributes and the datasets, through
+        h5py's low-level calls (the same objects, a third of the time)."""
+        parent = self._kinds.get(kind)
+        if parent is None:
+            parent = self._kinds[kind] = self._fh.require_group(kind).id
+        key = f"{parent.get_num_objs():03d}"
+        gid = h5py.h5g.create(parent, key.encode(), lcpl=_link_create(), gcpl=_group_create())
+        _attribute(gid, "t", t)
+        _attribute(gid, "snapshots", n_avg)
         for n, v in data.items():
-            _dataset(g, n, v)
+            _dataset(gid, n, v)
 
 
-def _dataset(parent: h5py.Group, name: str, values: np.ndarray) -> None:
+def _append_rows(ds: h5py.Dataset, n: int, block: np.ndarray) -> None:
+    """Extend the dataset ``ds`` (n rows so far, unlimited along axis 0) by ``block`` (as
+    ``ds.resize(n + k, axis=0); ds[n:] = block``)."""
+    block = np.ascontiguousarray(block)
+    dsid = ds.id
+    dsid.set_extent((n + block.shape[0], *block.shape[1:]))
+    fspace = dsid.get_space()
+    fspace.select_hyperslab((n,) + (0,) * (block.ndim - 1), block.shape)
+    dsid.write(h5py.h5s.create_simple(block.shape), fspace, block)
+
+
+def _dataset(parent: h5py.Group | h5py.h5g.GroupID, name: str, values: np.ndarray) -> None:
     """``parent.create_dataset(name, data=values)`` (contiguous, the array's dtype, missing
     groups created) through h5py's low-level calls, about 4x faster for small arrays (the
-    link property list and the file types are made once: a third of the time that is left)."""
+    link property list and the file types are made once: a third of the time that is left).
+    ``parent``: a group or its low-level id."""
     arr = np.ascontiguousarray(values)
     ftype = _FILE_TYPES.get(arr.dtype)
     if ftype is None:
         ftype = _FILE_TYPES[arr.dtype] = h5py.h5t.py_create(arr.dtype)
-    d = h5py.h5d.create(parent.id, name.encode(), ftype, h5py.h5s.create_simple(arr.shape),
+    pid = parent.id if isinstance(parent, h5py.Group) else parent
+    d = h5py.h5d.create(pid, name.encode(), ftype, h5py.h5s.create_simple(arr.shape),
                         lcpl=_link_create())
     d.write(h5py.h5s.ALL, h5py.h5s.ALL, arr, mtype=ftype)
 
 
+def _attribute(oid: h5py.h5g.GroupID, name: str, value: float | int) -> None:
+    """``attrs[name] = value`` of a new object, for a number: h5py's ``attrs.create`` (the
+    array's logical type in the file, its bits in memory) without its checks."""
+    data = np.asarray(value, order="C")
+    attr = h5py.h5a.create(oid, name.encode(), h5py.h5t.py_create(data.dtype, logical=True),
+                           h5py.h5s.create_simple(data.shape))
+    try:
+        attr.write(data, mtype=h5py.h5t.py_create(data.dtype))
+    finally:
+        attr.close()
+
+
+def _group_create() -> h5py.h5p.PropGCID:
+    """The group-creation property list of h5py's ``create_group`` (no time stamps)."""
+    if not _GCPL:
+        gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+        gcpl.set_obj_track_times(False)
+        _GCPL.append(gcpl)
+    return _GCPL[0]
+
+
 _FILE_TYPES: dict[np.dtype, h5py.h5t.TypeID] = {}
 _LCPL: list[h5py.h5p.PropLCID] = []
+_GCPL: list[h5py.h5p.PropGCID] = []
 
 
 def _link_create() -> h5py.h5p.PropLCID:

@@ -150,6 +150,9 @@ def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
             written += _spacetime_figures(fh, names, outdir, title, dpi)
             if "snapshots" in fh and len(fh["snapshots"]):
                 written += section_snapshots(fh, names, outdir / "snapshots.png", title, dpi)
+                if any("xy_x" in g for g in fh["snapshots"].values()):
+                    written += box_xy_snapshots(fh, names, outdir / "snapshots_xy.png", title,
+                                                dpi)
     written += _centre_of_mass_figure(cols, names, outdir / "centre_of_mass.png", title, dpi)
     written += _velocity_figure(cols, outdir / "velocity.png", title, dpi)
     return written
@@ -406,6 +409,46 @@ def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
                 ax.set_xlabel("$z/d$")
     fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
     _suptitle(fig, "cross-section snapshots", title)
+    return _save(fig, path, dpi)
+
+
+def box_xy_snapshots(fh: Any, names: list[str], path: Path, title: str,
+                     dpi: int = DPI) -> list[Path]:
+    """f_i(x, y) of the box's x-y slice at z = 0 at each profile time (rows: species, columns:
+    times), with the in-plane velocity minus its slice average along x (u_x - <u_x>, u_y) as
+    arrows (the downslope shear itself would hide the rolls): the paper's x-y DEM snapshots."""
+    import matplotlib.tri as mtri
+
+    plt = _pyplot()
+    snaps = sorted(((float(g.attrs["t"]), g) for g in fh["snapshots"].values()
+                    if "xy_x" in g), key=lambda p: p[0])
+    ns, nt = len(names), len(snaps)
+    fig, axes = plt.subplots(ns, nt, figsize=(1.9 * nt + 1.2, 2.3 * ns + 0.6), squeeze=False,
+                             sharex=True, sharey=True, layout="constrained")
+    for j, (t, g) in enumerate(snaps):
+        x, y = g["xy_x"][:], g["xy_y"][:]
+        tri = mtri.Triangulation(x, y)
+        ux, uy = g["xy_u_x"][:], g["xy_u_y"][:]
+        _, inv = np.unique(np.round(y, 6), return_inverse=True)
+        mean = np.bincount(inv, ux) / np.bincount(inv)
+        dux = ux - mean[inv]
+        arrows = _lattice(y, x, 12)
+        for i, name in enumerate(names):
+            ax = axes[i, j]
+            im = ax.tripcolor(tri, g[f"xy_f_{name}"][:], shading="gouraud", cmap=CMAP,
+                              vmin=0.0, vmax=1.0)
+            if np.abs(dux).max() + np.abs(uy).max() > 0:
+                ax.quiver(x[arrows], y[arrows], dux[arrows], uy[arrows], color="w",
+                          alpha=0.7, width=0.006)
+            ax.set_aspect("equal")
+            if i == 0:
+                ax.set_title(f"t = {t:g}", fontsize=9)
+            if j == 0:
+                ax.set_ylabel(f"{concentration_label(name, names)}\n$y/d$", fontsize=8)
+            if i == ns - 1:
+                ax.set_xlabel("$x/d$ (downslope)")
+    fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
+    _suptitle(fig, "x-y slice at z = 0", title)
     return _save(fig, path, dpi)
 
 

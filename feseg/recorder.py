@@ -20,6 +20,7 @@ import logging
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,7 @@ from dolfinx.mesh import to_string
 
 import feseg
 from feseg.output import DiagnosticsCSV, FieldsXDMF, ProfileStore
-from feseg.parallel import on_root
+from feseg.parallel import OutputError, on_root
 from feseg.params import Config
 from feseg.stepper import History
 
@@ -106,19 +107,19 @@ def density_inversion(y: np.ndarray, f: np.ndarray,
     of the contrast) is not mistaken for the layer-scale inversion of a light-near-base start.
     """
     m = masses @ f
-    if np.all(m[1:] <= m[:-1]):  # never rises with height (the common case): no inversion
+    if (m[1:] <= m[:-1]).all():  # never rises with height (the common case): no inversion
         return 0.0, float(y[0])
     rise = 0.25 * (y[-1] - y[0])
     run_min = np.minimum.accumulate(m)
     below = np.searchsorted(y, y - rise, side="right") - 1
-    excess = np.where(below >= 0, m - run_min[np.clip(below, 0, None)], 0.0)
-    k = int(np.argmax(excess))
+    excess = np.where(below >= 0, m - run_min[np.maximum(below, 0)], 0.0)
+    k = int(excess.argmax())
     contrast = masses.max() - masses.min()
     if contrast <= 0 or excess[k] <= 0:
         return 0.0, float(y[0])
     j = int(np.flatnonzero(m[: k + 1] == run_min[below[k]])[-1])  # where the rise starts
     slope = np.diff(m[j: k + 1]) / np.diff(y[j: k + 1])
-    s = int(np.argmax(slope)) if slope.size else 0
+    s = int(slope.argmax()) if slope.size else 0
     return float(excess[k] / contrast), float(0.5 * (y[j + s] + y[min(j + s + 1, k)]))
 
 
@@ -129,6 +130,8 @@ class Recorder:
                  stats: RunStats, t_start: float, resume_t: float | None, avg_acc: dict):
         self.model, self.cfg, self.outdir, self.comm, self.stats = model, cfg, outdir, comm, stats
         self.names = cfg.names
+        self._f_fields = [f"f_{n}" for n in self.names]
+        self._masses = np.asarray(model.masses)
         self.events = schedule(cfg, t_start)
         self.prof_times = profile_times(cfg, t_start)
         self.ev_i = 0
@@ -169,9 +172,9 @@ class Recorder:
             self.xdmf = XDMFFile(self.comm, str(outdir / name), "w")
 
     def _frame_layout(self) -> tuple[str, np.ndarray, dict] | None:
-        """(cell name, VTK-ordered topology, {field: node -> dof map}) for the serial XDMF
-        writer, or None (use DOLFINx's writer) if an output field is not a P1-type Lagrange
-        function on the mesh nodes."""
+        """(cell name, VTK-ordered topology, {field: (node -> dof map, block size)}) for the
+        serial XDMF writer, or None (use DOLFINx's writer) if an output field is not a P1-type
+        Lagrange function on the mesh nodes."""
         msh = self.model.msh
         gdm = np.asarray(msh.geometry.dofmaps[0])
         n_nodes = msh.geometry.x.shape[0]
@@ -184,40 +187,66 @@ class Recorder:
                 return None
             perm = np.empty(n_nodes, dtype=np.int64)
             perm[gdm.ravel()] = dm.ravel()
-            perms[fn.name] = perm
+            perms[fn.name] = (perm, V.dofmap.index_map_bs)
         topology = extract_vtk_connectivity(gdm, msh.topology.cell_type)
         return to_string(msh.topology.cell_type), topology, perms
 
     def emit_until(self, hist: History, t_hi: float) -> None:
         """Emit every event with time <= t_hi on the polynomial through ``hist`` (events at the
-        same time share one evaluation of it; XDMF frames only with an output folder)."""
-        s = None
-        while self.ev_i < len(self.events) and self.events[self.ev_i][0] <= t_hi + 1e-9:
-            tk, kind, k = self.events[self.ev_i]
-            self.ev_i += 1
-            if kind == "xdmf" and self.outdir is None:
-                continue
-            if s is None or s.t != tk:
-                tt = time.perf_counter()
-                s = hist.polynomial(tk)  # for the outputs only: timed as output
-                self.stats.output_s += time.perf_counter() - tt
-            self.emit(tk, kind, k, s.x, s.h)
+        same time share one evaluation of it and one rescaling of the grid; XDMF frames only
+        with an output folder). Everything here, the polynomial included, is output time."""
+        events, model = self.events, self.model
+        if self.ev_i >= len(events) or events[self.ev_i][0] > t_hi + 1e-9:
+            return
+        tt = time.perf_counter()
+        h_save, s = model.h, None
+        try:
+            while self.ev_i < len(events) and events[self.ev_i][0] <= t_hi + 1e-9:
+                tk, kind, k = events[self.ev_i]
+                self.ev_i += 1
+                if kind == "xdmf" and self.outdir is None:
+                    continue
+                if s is None or s.t != tk:
+                    s = hist.polynomial(tk)
+                    model.set_height(s.h)
+                model.w_tmp.x.array[:] = s.x
+                self._event(tk, kind, k, s.h)
+        finally:
+            model.set_height(h_save)
+            self.stats.output_s += time.perf_counter() - tt
 
     def emit(self, tk: float, kind: str, k: int, state: np.ndarray, hk: float) -> None:
-        """Evaluate one output event on ``state`` at grid height ``hk``."""
+        """Evaluate one output event on ``state`` at grid height ``hk`` (timed as output; the
+        grid height is restored afterwards)."""
         tt = time.perf_counter()
         model = self.model
         h_save = model.h
         model.set_height(hk)
         model.w_tmp.x.array[:] = state
+        try:
+            self._event(tk, kind, k, hk)
+        finally:
+            model.set_height(h_save)
+            self.stats.output_s += time.perf_counter() - tt
+
+    def _event(self, tk: float, kind: str, k: int, hk: float) -> None:
+        """One output event on the state in ``model.w_tmp``, the grid at height ``hk``."""
         if kind == "diag":
             self._diag_row(tk, hk)
         elif kind in ("raw", "avg"):
             self._profile(tk, kind, k)
         elif kind == "xdmf" and (self.xdmf is not None or self._layout is not None):
             self._frame(tk)
-        model.set_height(h_save)
-        self.stats.output_s += time.perf_counter() - tt
+
+    def _on_root(self, fn: Callable[[], Any]) -> Any:
+        """:func:`feseg.parallel.on_root`, without its broadcast on one rank (the same
+        :class:`OutputError` for a failure)."""
+        if self.comm.size > 1:
+            return on_root(self.comm, fn)
+        try:
+            return fn()
+        except Exception as e:  # as on_root: every failure of a rank-0 write is an OutputError
+            raise OutputError(f"writing output failed on rank 0: {type(e).__name__}: {e}") from e
 
     def _frame(self, tk: float) -> None:
         """One ParaView frame on the true geometry: the mesh at this frame's h(t) is written
@@ -244,31 +273,36 @@ class Recorder:
         geometry = x[:, :3 if self.model.msh.geometry.dim == 3 else 2].copy()
         fields = []
         for fn in self.model.xdmf_fields():
-            bs = fn.function_space.dofmap.index_map_bs
-            v = fn.x.array.reshape(-1, bs)[perms[fn.name]]
+            perm, bs = perms[fn.name]
+            v = fn.x.array.reshape(-1, bs)[perm]
             if bs == 2:  # XDMF vectors have three components
                 v = np.hstack([v, np.zeros((v.shape[0], 1))])
             fields.append((fn.name, v))
         grid = f"mesh_{self.frames}"
-        on_root(self.comm, lambda: self.fields.write_frame(grid, cell, topology, geometry, tk,
-                                                           fields))
+        self._on_root(lambda: self.fields.write_frame(grid, cell, topology, geometry, tk,
+                                                      fields))
         self.frames += 1
 
     def _diag_row(self, tk: float, hk: float) -> None:
+        """One diagnostics row: the model's scalars, and the f profile for the space-time map
+        and the stratification check (the profile first: v_surface then reuses its
+        evaluation)."""
         st = self.stats
+        check = not self._stratification_known()
+        # without a folder and a check the f profile would be neither written nor checked
+        prof = (self.model.profiles(fields=self._f_fields)
+                if self.outdir is not None or check else None)
         row = {"t": tk, **self.model.scalars()}
         row.update(dt=self.last_dt, steps=st.steps, newton_its=st.newton_its,
                    linear_its=st.linear_its, rejected=st.rejected)
         self.rows.append(row)
-        check = not self._stratification_known()
         if self.outdir is None and not check:
-            return  # the f profile would be neither written nor checked: not gathered
-        prof = self.model.profiles(fields=[f"f_{n}" for n in self.names])
+            return
 
         def write() -> None:
             if self.csv is not None:
                 self.csv.write(row)
-            f = np.array([prof[f"f_{n}"] for n in self.names])
+            f = np.array([prof[n] for n in self._f_fields])
             if self.store is not None:
                 self.store.append_spacetime(tk, hk, f)
             if check:
@@ -276,8 +310,8 @@ class Recorder:
             if time.perf_counter() - self._flushed > FLUSH_EVERY_S:
                 self._flush_root()
 
-        on_root(self.comm, write)
-        if check:
+        self._on_root(write)
+        if check and self.comm.size > 1:
             self.warned = self.comm.bcast(self.warned, root=0)
 
     def _stratification_known(self) -> bool:
@@ -308,13 +342,13 @@ class Recorder:
                                          {key: v / n for key, v in acc.items()}, n)
                 del self.avg_acc[k]
 
-        on_root(self.comm, write)
+        self._on_root(write)
 
     def _check_stratification(self, y: np.ndarray, f: np.ndarray, when: float) -> None:
         """Warn once (rank 0) when a layer-scale density inversion is present."""
         if self._stratification_known():
             return
-        inv, ywhere = density_inversion(y, f, np.asarray(self.model.masses))
+        inv, ywhere = density_inversion(y, f, self._masses)
         if inv > 0.25:
             self.warned = True
             warnings.warn(

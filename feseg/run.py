@@ -121,7 +121,10 @@ class _StopSignal:
                   "(Ctrl-C again to abort without one)", file=sys.stderr, flush=True)
 
     def requested(self) -> bool:
-        """Did any rank receive the signal? (collective)"""
+        """Did any rank receive the signal? (collective; on one rank no MPI call: a pickled
+        allreduce after every step attempt costs ~20 us even there)"""
+        if self.comm.size == 1:
+            return self.flag
         return bool(self.comm.allreduce(self.flag, op=MPI.LOR))
 
     def __exit__(self, *exc: object) -> None:

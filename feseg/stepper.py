@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from feseg.timestepping import bdf_weights, lagrange_weights, milne_factor, next_step
+from feseg.timestepping import bdf_weights, milne_factor, next_step
 
 #: iterations of the layer-height fixed point before a step is rejected
 H_ITER_MAX = 8
@@ -86,14 +86,37 @@ class History:
         return [s.t for s in self.states[:n]]
 
     def polynomial(self, t: float, n: int | None = None) -> State:
-        """u(t) = sum_j l_j(t) u_j through the newest ``n`` states (also h)."""
+        """u(t) = sum_j l_j(t) u_j through the newest ``n`` states (also h).
+
+        The arithmetic of ``sum(l_j * u_j)`` with the weights of
+        :func:`feseg.timestepping.lagrange_weights`, operation for operation (the same bits),
+        in place and with the weights in Python floats (a third of the time)."""
         sts = self.states[:n]
         if len(sts) == 1 or abs(t - sts[0].t) < 1e-12:
             return State(t, sts[0].x, sts[0].h)
-        w = lagrange_weights([s.t for s in sts], t)
-        x = sum(wj * s.x for wj, s in zip(w, sts, strict=True))
-        h = float(sum(wj * s.h for wj, s in zip(w, sts, strict=True)))
-        return State(t, x, h)
+        w = _lagrange_weights([s.t for s in sts], t)
+        x = np.multiply(sts[0].x, w[0])
+        x += 0.0  # sum() starts from 0: 0 + l_0 u_0 turns a -0.0 into +0.0
+        h = 0.0 + w[0] * sts[0].h
+        tmp = np.empty_like(x)
+        for wj, s in zip(w[1:], sts[1:], strict=True):
+            x += np.multiply(s.x, wj, out=tmp)
+            h += wj * s.h
+        return State(t, x, float(h))
+
+
+def _lagrange_weights(nodes: list[float], t: float) -> list[float]:
+    """:func:`feseg.timestepping.lagrange_weights` in Python floats: l_j(t) = prod_k (t - x_k)
+    / (x_j - x_k), the same operations in the same order (the same bits)."""
+    x = [float(v) for v in nodes]
+    w = []
+    for j, xj in enumerate(x):
+        wj = 1.0
+        for k, xk in enumerate(x):
+            if k != j:
+                wj *= (t - xk) / (xj - xk)
+        w.append(wj)
+    return w
 
 
 @dataclass

@@ -198,3 +198,43 @@ def test_the_block_preconditioner_gives_the_direct_solution(solver):
     last = it.rows[-1]
     assert last["linear_its"] > 2 * last["newton_its"]
     print(f"\n{solver}: {last['newton_its']} Newton, {last['linear_its']} Krylov iterations")
+
+
+@pytest.mark.mpi
+def test_outputs_of_a_box_run(outdir):
+    """diagnostics.csv with the k_x split, plane-averaged profiles, the y-z (x = 0) and x-y
+    (z = 0) snapshot slices, XDMF on the 3D geometry, a checkpoint that resumes, and feseg
+    plot's two snapshot figures (on every rank count)."""
+    import h5py
+
+    from feseg.output import read_csv
+    from feseg.plotting import plot_run
+
+    cfg = _case("box", numerics__cells=4, numerics__cells_z=4, numerics__cells_x=4,
+                numerics__t_end=2.0, output__every=1.0, output__profile_times=[2.0],
+                output__xdmf_every=1.0, output__checkpoint_every=1.0)
+    cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
+                          perturbation={"amplitude": 0.5, "mode": 0, "seed": 3})
+    comm = MPI.COMM_WORLD
+    first = _run(cfg, "boxout_", comm, outdir)
+    if comm.rank == 0:
+        cols = read_csv(outdir / "diagnostics.csv")
+        for key in ("ke_plane", "ke_kx0", "ke_kx_nonzero", "ycom_light", "amp_light_1"):
+            assert key in cols and np.all(np.isfinite(cols[key])), key
+        assert cols["ke_kx_nonzero"][-1] > 0
+        with h5py.File(outdir / "profiles.h5", "r") as fh:
+            snap = fh["snapshots/000"]
+            n = (4 + 1) ** 2  # the Q1 nodes of one slice
+            assert snap["f_light"].shape == snap["z"].shape == (n,)
+            assert snap["xy_f_light"].shape == snap["xy_x"].shape == (n,)
+            np.testing.assert_allclose(snap["y"][:].max(), first.model.h, rtol=1e-12)
+            assert fh["raw/000"]["y"].shape == (4 + 1,)  # one plane average per node level
+        xdmf = (outdir / "fields.xdmf").read_text()
+        assert 'TopologyType="Hexahedron"' in xdmf and 'GeometryType="XYZ"' in xdmf
+        written = {p.name for p in plot_run(outdir)}
+        assert {"snapshots.png", "snapshots_xy.png", "profiles.png"} <= written
+    comm.Barrier()
+    cfg["numerics"]["t_end"] = 3.0
+    resumed = simulate(load_config(copy.deepcopy(cfg)), outdir, comm=comm, progress=False,
+                       prefix="boxres_", resume=True)
+    assert resumed.rows[-1]["t"] == pytest.approx(3.0)

@@ -141,3 +141,77 @@ def test_rows_reach_the_disk_during_the_run(outdir, monkeypatch):
     simulate(cfg, outdir, progress=False, prefix="buf_live_", on_attempt=on_attempt)
     if MPI.COMM_WORLD.rank == 0:
         assert seen[0] >= 4  # t = 0, 10, 20, 30 at least
+
+
+def _objects(path) -> dict:
+    """Every group and dataset of an HDF5 file with its attributes: name -> description."""
+    out = {}
+
+    def visit(name, obj) -> None:
+        attrs = {k: (np.asarray(v).tolist(), np.asarray(v).dtype.str) for k, v in obj.attrs.items()}
+        if isinstance(obj, h5py.Dataset):
+            out[name] = (obj[()].tobytes(), obj.dtype.str, obj.shape, obj.chunks, obj.maxshape,
+                         attrs)
+        else:
+            out[name] = ("group", attrs)
+
+    with h5py.File(path, "r") as fh:
+        fh.visititems(visit)
+        out["/"] = {k: np.asarray(v).tolist() for k, v in fh.attrs.items()}
+    return out
+
+
+@serial
+def test_profile_store_writes_what_h5py_writes(tmp_path):
+    """ProfileStore's low-level writes (space-time rows, profile sets and their attributes)
+    give the objects that h5py's resize / slice assignment / create_group / attrs give."""
+    from feseg.output import ProfileStore
+
+    rng = np.random.default_rng(2)
+    names, xi = ["light", "heavy"], np.linspace(0.0, 1.0, 11)
+    rows = [(0.1 * i, 24.0 + 1e-3 * i, rng.random((2, 11))) for i in range(150)]
+    prof = {k: rng.random(11) for k in ("y", "v_x", "f_light", "f_heavy")}
+    store = ProfileStore(tmp_path / "own.h5", names, xi, None)
+    for i, r in enumerate(rows):
+        store.append_spacetime(*r)
+        if i % 40 == 39:
+            store.write_profile("raw", r[0], prof)
+            store.write_profile("avg", r[0], prof, 20)
+            store.flush()
+    store.close()
+
+    ref = tmp_path / "ref.h5"
+    store = ProfileStore(ref, names, xi, None)
+    store.close()
+    with h5py.File(ref, "a") as fh:
+        st = fh["spacetime"]
+        for i, (t, h, f) in enumerate(rows):
+            for ds, v in (("t", t), ("h", h), *((f"f_{n}", f[j]) for j, n in enumerate(names))):
+                st[ds].resize(i + 1, axis=0)
+                st[ds][i] = v
+            if i % 40 == 39:
+                for kind, n_avg in (("raw", 1), ("avg", 20)):
+                    grp = fh.require_group(kind)
+                    g = grp.create_group(f"{len(grp):03d}")
+                    g.attrs["t"] = t
+                    g.attrs["snapshots"] = n_avg
+                    for k, v in prof.items():
+                        g.create_dataset(k, data=v)
+    assert _objects(tmp_path / "own.h5") == _objects(ref)
+
+
+def test_csv_cells_are_fmt():
+    """DiagnosticsCSV.write formats each cell as output._fmt does (floats and numpy floats to
+    10 digits, everything else as text, missing columns empty)."""
+    from feseg.output import DiagnosticsCSV, _fmt
+
+    class _Sink(DiagnosticsCSV):
+        def __init__(self, columns):  # no file: the queued rows only
+            self.columns, self._buf = columns, []
+
+    cols = ["t", "a", "b", "c", "d", "e", "missing"]
+    row = {"t": 0.1, "a": np.float64(1.0 / 3.0), "b": 7, "c": "x", "d": float("nan"),
+           "e": -0.0}
+    sink = _Sink(cols)
+    sink.write(row)
+    assert sink._buf == [[_fmt(row.get(c, "")) for c in cols]]
