@@ -6,7 +6,7 @@ imported before ``dolfinx`` or ``petsc4py`` so that ``libmpi.so.12`` is found.
 Importing feseg imports DOLFINx (NumPy, UFL, FFCx, PETSc): ~60 000 Python objects (modules,
 classes, functions) that live as long as the process. The cyclic garbage collector is paused
 while they are made (its collections during these imports are wasted work). The command line
-(:func:`feseg.cli.main`) then freezes them (:func:`gc.freeze`), so that no later collection walks
+(:func:`feseg.cli.entry`) then freezes them (:func:`gc.freeze`), so that no later collection walks
 them again: together ~0.1 s of the ~2 s of `feseg run` (benchmarks/results/whole_process_1d.md).
 A library import does not freeze: in a notebook that would also freeze the user's objects.
 """
@@ -22,6 +22,7 @@ try:
 finally:
     if _gc_enabled:
         gc.enable()
+    del _gc_enabled
 
 __version__ = "0.1.0"
 

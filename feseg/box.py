@@ -13,8 +13,11 @@ initial interface displacement eta(x, z) and two diagnostics are new:
 
 the energy of the in-plane motion u_p = (u_y, u_z) in the downslope-invariant (k_x = 0) modes
 and in all others, with <.>_x the average along x and rho the mean bulk density. Evaluated with
-the lumped Q2 mass (the tensor-product Simpson rule on the nodes), so the split is exact in the
-discrete sense: ke_kx0 + ke_kx_nonzero = rho/2 sum_i M_i |u_p,i|^2, both >= 0.
+the lumped mass M_i = int v_i of the velocity nodes (for Q2 the tensor-product Simpson rule;
+positive and separable, so the x-average of each (y, z) line of nodes is exact in the discrete
+sense): ke_kx0 + ke_kx_nonzero = rho/2 sum_i M_i |u_p,i|^2, both >= 0. This is not a partition
+of ``ke_plane`` (which weights by the local rho_b with the full quadrature). ``amp_<name>_<n>``
+(the z-modes of f) see only the k_x = 0 part: the x-integral averages the oblique modes out.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import ufl
 from dolfinx import fem, la, mesh
 
 from feseg import initial
-from feseg.cross_section import CrossSectionModel, cells_z
+from feseg.cross_section import CrossSectionModel
 from feseg.mixture_flow import GranularMixture, Mixture
 from feseg.params import Config
 
@@ -74,7 +77,7 @@ class BoxModel(CrossSectionModel):
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
         """The hexahedral box of :func:`box_mesh`."""
-        return box_mesh(self.comm, (self.nx, nu["cells"], cells_z(self.cfg)), self.length,
+        return box_mesh(self.comm, (self.nx, nu["cells"], self.nz), self.length,
                         self.h_ref, self.width, nu["surface_grading"])
 
     @property
@@ -143,20 +146,23 @@ class BoxModel(CrossSectionModel):
         self._n_u = n
 
     def kx_energies(self, rho: float) -> tuple[float, float]:
-        """(ke_kx0, ke_kx_nonzero) of ``w_tmp`` (module docstring); collective."""
+        """(ke_kx0, ke_kx_nonzero) of ``w_tmp`` (module docstring): the x-average per line from
+        the summed line integrals, then both parts as sums of squares (no difference of the
+        two, so a tiny k_x != 0 energy keeps its digits); collective."""
         up = self.w_tmp.x.array[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
         loc = np.empty((3, self._n_lines))
         loc[0] = np.bincount(self._line, self._M, self._n_lines)
         for c in (0, 1):
             loc[1 + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
-        tot = np.array([float(self._M @ (up**2).sum(axis=1))])
-        glob, gtot = np.empty_like(loc), np.empty_like(tot)
+        glob = np.empty_like(loc)
         self.comm.Allreduce(loc, glob, op=MPI.SUM)
-        self.comm.Allreduce(tot, gtot, op=MPI.SUM)
+        mean = (glob[1:] / glob[0]).T  # <u_p>_x of each line, (n_lines, 2)
+        dev = np.array([float(self._M @ ((up - mean[self._line]) ** 2).sum(axis=1))])
+        gdev = np.empty_like(dev)
+        self.comm.Allreduce(dev, gdev, op=MPI.SUM)
         scale = 0.5 * rho * self.h / self.h_ref
-        e_all = scale * gtot[0]
-        e0 = scale * float(((glob[1] ** 2 + glob[2] ** 2) / glob[0]).sum())
-        return e0, max(e_all - e0, 0.0)
+        e0 = scale * float((glob[0] * (mean**2).sum(axis=1)).sum())
+        return e0, scale * float(gdev[0])
 
     def diagnostic_columns(self) -> list[str]:
         """The section's columns plus ke_kx0 and ke_kx_nonzero."""

@@ -79,9 +79,17 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"feseg: warning: {message}", file=sys.stderr, flush=True)
 
 
+def entry() -> None:
+    """The ``feseg`` console script and ``python -m feseg.cli``: :func:`main` in a process of
+    its own, after freezing the imports' long-lived objects so that no garbage collection walks
+    them again (feseg/__init__.py; a library caller's objects are never frozen; the ~150
+    unreachable objects the imports leave are kept rather than paying a full collection)."""
+    gc.freeze()
+    sys.exit(main())
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``feseg`` console script."""
-    gc.freeze()  # the imports' long-lived objects: no collection walks them again (feseg/__init__)
+    """The command line (also callable in-process, e.g. from the tests)."""
     args = _parser().parse_args(argv)
     comm = MPI.COMM_WORLD
     # rejected steps are logged at INFO: shown by default, hidden by --quiet
@@ -225,4 +233,4 @@ def _profile(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

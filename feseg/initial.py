@@ -201,26 +201,35 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
 
     Mode n > 0 (or A = 0): the cross-section's eta(z) (x-invariant). n = 0: a seeded random sum
     of the oblique modes cos(k_x x + k_z z + phase), k_x = 2 pi m / L, k_z = 2 pi n / W, for
-    0 <= m <= L/2, |n| <= W/2 (wavelengths down to 2 d in each direction; (0, 0) and the
-    duplicates (0, n < 0) left out), with normal amplitudes and uniform phases, scaled so that
-    max |eta| = A: it holds downslope (m > 0) as well as cross-slope (m = 0) modes.
+    0 <= m <= max(2, L/2), |n| <= max(2, W/2) (wavelengths down to 2 d in each direction;
+    (0, 0) and the duplicates (0, n < 0) left out), with normal amplitudes and uniform
+    phases, scaled so that max |eta| = A: it holds downslope (m > 0) as well as cross-slope
+    (m = 0) modes.
     """
     p = cfg["mixture.perturbation"]
     A, n = p["amplitude"], p["mode"]
     if A == 0 or n > 0:
         return interface_displacement(cfg, z)
     L, W = cfg["domain.length"], cfg["domain.width"]
-    mx, mz = np.meshgrid(np.arange(0, max(1, int(L / 2)) + 1),
-                         np.arange(-max(1, int(W / 2)), max(1, int(W / 2)) + 1), indexing="ij")
+    mx, mz = np.meshgrid(np.arange(0, max(2, int(L / 2)) + 1),
+                         np.arange(-max(2, int(W / 2)), max(2, int(W / 2)) + 1), indexing="ij")
     keep = (mx > 0) | (mz > 0)
-    kx, kz = (2 * math.pi * mx[keep] / L)[:, None], (2 * math.pi * mz[keep] / W)[:, None]
+    kx, kz = 2 * math.pi * mx[keep] / L, 2 * math.pi * mz[keep] / W
     rng = np.random.default_rng(p["seed"])
-    amp, phase = rng.standard_normal(kx.shape), rng.uniform(0, 2 * math.pi, kx.shape)
+    amp, phase = rng.standard_normal(kx.size), rng.uniform(0, 2 * math.pi, kx.size)
 
     def eta(xs: np.ndarray, zs: np.ndarray) -> np.ndarray:
-        return (amp * np.cos(kx * xs[None, :] + kz * zs[None, :] + phase)).sum(axis=0)
+        """The mode sum at the points, a chunk of modes at a time (memory O(points))."""
+        out = np.zeros(xs.size)
+        for i in range(0, kx.size, 64):
+            j = slice(i, i + 64)
+            out += (amp[j, None] * np.cos(kx[j, None] * xs[None, :] + kz[j, None] * zs[None, :]
+                                          + phase[j, None])).sum(axis=0)
+        return out
 
-    gx, gz = np.meshgrid(np.linspace(0, L, 201), np.linspace(0, W, 201), indexing="ij")
+    # max |eta| on a grid of >= 10 points per shortest wavelength in each direction
+    nx, nz = max(201, 10 * int(mx.max()) + 1), max(201, 10 * int(mz.max()) + 1)
+    gx, gz = np.meshgrid(np.linspace(0, L, nx), np.linspace(0, W, nz), indexing="ij")
     scale = np.abs(eta(gx.ravel(), gz.ravel())).max()
     x = np.asarray(x, dtype=float)
     return A * eta(x.ravel(), np.asarray(z, dtype=float).ravel() - p["shift"]).reshape(

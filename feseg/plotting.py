@@ -408,7 +408,8 @@ def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
             if i == ns - 1:
                 ax.set_xlabel("$z/d$")
     fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
-    _suptitle(fig, "cross-section snapshots", title)
+    box = any("xy_x" in g for _, g in snaps)
+    _suptitle(fig, "y-z slice at x = 0" if box else "cross-section snapshots", title)
     return _save(fig, path, dpi)
 
 
@@ -430,7 +431,8 @@ def box_xy_snapshots(fh: Any, names: list[str], path: Path, title: str,
         tri = mtri.Triangulation(x, y)
         ux, uy = g["xy_u_x"][:], g["xy_u_y"][:]
         _, inv = np.unique(np.round(y, 6), return_inverse=True)
-        mean = np.bincount(inv, ux) / np.bincount(inv)
+        once = x < x.max() - 1e-9 * max(x.max(), 1.0)  # x = L repeats x = 0 (periodic)
+        mean = np.bincount(inv[once], ux[once]) / np.bincount(inv[once])
         dux = ux - mean[inv]
         arrows = _lattice(y, x, 12)
         for i, name in enumerate(names):

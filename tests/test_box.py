@@ -60,6 +60,9 @@ def test_x_and_z_invariant_box_is_the_column():
         vals = arr[np.asarray(idx)].reshape(y.size, -1)
         for level in np.unique(y):
             assert np.ptp(vals[y == level], axis=0).max() < 1e-10, (sub, level)
+    # u_z and u_x's variation vanish; u_y does not quite: Taylor-Hood keeps div u = 0 only
+    # weakly and the y momentum left over by the Q1 pressure drives a z-invariant u_y of ~1e-6
+    # (as in the section, tests/test_cross_section.py), against segregation velocities of 1e-2
     u = arr[m.idx_u].reshape(-1, 3)
     assert np.abs(u[:, 2]).max() < 1e-12 and np.abs(u[:, 1]).max() < 1e-5
     # no motion varies along x: the k_x != 0 energy is round-off
@@ -118,7 +121,8 @@ OBLIQUE = {"numerics__cells_x": 4, "numerics__cells": 4, "output__every": 2.0,
 def test_oblique_start_conserves_species_and_splits_its_energy():
     """A seeded random interface with downslope and cross-slope modes: both k_x = 0 and
     k_x != 0 motions appear, the split is exact (ke_kx0 + ke_kx_nonzero = the lumped-mass
-    energy, checked against an independent evaluation), and the inventories stay constant."""
+    energy: the line grouping checked against a per-line loop, the weights against the volume),
+    and the inventories stay constant."""
     res = _overturn("box", "boxobl_", t_end=4.0, **OBLIQUE)
     rows = res.rows
     # measured at t = 4: 8.3e-8 and 6.8e-8
@@ -137,6 +141,8 @@ def test_oblique_start_conserves_species_and_splits_its_energy():
     for i, key in enumerate(map(tuple, np.round(X[:, 1:], 9))):
         lines.setdefault(key, []).append(i)
     Mi = m._M
+    # the lumped weights are a partition of unity: they sum to the box's volume L h W
+    assert Mi.sum() * m.h / m.h_ref == pytest.approx(m.length * m.h * m.width, rel=1e-12)
     tot = 0.5 * m.h / m.h_ref * float(Mi @ (u**2).sum(axis=1))
     ref0 = 0.5 * m.h / m.h_ref * sum(
         float(((Mi[ix, None] * u[ix]).sum(axis=0) ** 2).sum() / Mi[ix].sum())
@@ -210,7 +216,7 @@ def test_outputs_of_a_box_run(outdir):
     from feseg.output import read_csv
     from feseg.plotting import plot_run
 
-    cfg = _case("box", numerics__cells=4, numerics__cells_z=4, numerics__cells_x=4,
+    cfg = _case("box", numerics__cells=4, numerics__cells_z=3, numerics__cells_x=5,
                 numerics__t_end=2.0, output__every=1.0, output__profile_times=[2.0],
                 output__xdmf_every=1.0, output__checkpoint_every=1.0)
     cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
@@ -224,9 +230,11 @@ def test_outputs_of_a_box_run(outdir):
         assert cols["ke_kx_nonzero"][-1] > 0
         with h5py.File(outdir / "profiles.h5", "r") as fh:
             snap = fh["snapshots/000"]
-            n = (4 + 1) ** 2  # the Q1 nodes of one slice
-            assert snap["f_light"].shape == snap["z"].shape == (n,)
-            assert snap["xy_f_light"].shape == snap["xy_x"].shape == (n,)
+            # the Q1 nodes of the y-z slice (5 x 4) and of the x-y slice (6 x 5)
+            assert snap["f_light"].shape == snap["z"].shape == (5 * 4,)
+            assert snap["xy_f_light"].shape == snap["xy_x"].shape == (6 * 5,)
+            assert np.ptp(snap["z"][:]) == pytest.approx(10.0)
+            assert np.ptp(snap["xy_x"][:]) == pytest.approx(10.0)
             np.testing.assert_allclose(snap["y"][:].max(), first.model.h, rtol=1e-12)
             assert fh["raw/000"]["y"].shape == (4 + 1,)  # one plane average per node level
         xdmf = (outdir / "fields.xdmf").read_text()
@@ -238,3 +246,35 @@ def test_outputs_of_a_box_run(outdir):
     resumed = simulate(load_config(copy.deepcopy(cfg)), outdir, comm=comm, progress=False,
                        prefix="boxres_", resume=True)
     assert resumed.rows[-1]["t"] == pytest.approx(3.0)
+    # it continued from the checkpointed state: the same inventories, and h and y_com moved on
+    # from the first run's last row by less than one output interval's change
+    a, b = first.rows[-1], resumed.rows[-1]
+    for name in ("light", "heavy"):
+        assert b[f"mean_f_{name}"] == pytest.approx(a[f"mean_f_{name}"], rel=1e-10)
+    dy = abs(first.rows[-1]["ycom_heavy"] - first.rows[-2]["ycom_heavy"])
+    assert 0 < abs(b["ycom_heavy"] - a["ycom_heavy"]) < 3 * dy
+
+
+def test_random_oblique_interface_is_periodic_seeded_and_bounded():
+    """eta(x, z) of the box's random start: periodic in x and z, the same for the same seed
+    (and different for another), max |eta| = A on a fine grid (to 1 %), and with downslope
+    (k_x != 0) as well as cross-slope content."""
+    from feseg.initial import interface_displacement_xz
+
+    base = _case("box", mixture__perturbation={"amplitude": 0.5, "mode": 0, "seed": 7})
+    cfg = load_config(base)
+    x, z = np.meshgrid(np.linspace(0, 10, 401), np.linspace(0, 10, 401), indexing="ij")
+    eta = interface_displacement_xz(cfg, x, z)
+    np.testing.assert_allclose(eta[0], eta[-1], atol=1e-12)  # x = 0 and x = L
+    np.testing.assert_allclose(eta[:, 0], eta[:, -1], atol=1e-12)  # z = 0 and z = W
+    assert np.abs(eta).max() == pytest.approx(0.5, rel=0.01)
+    np.testing.assert_array_equal(eta, interface_displacement_xz(cfg, x, z))
+    other = load_config(_case("box", mixture__perturbation={"amplitude": 0.5, "mode": 0,
+                                                            "seed": 8}))
+    assert np.abs(interface_displacement_xz(other, x, z) - eta).max() > 0.1
+    along_x = eta - eta.mean(axis=0, keepdims=True)  # what the x-average leaves: k_x != 0
+    assert np.abs(along_x).max() > 0.1 and np.abs(eta.mean(axis=0)).max() > 0.05
+    # a wall mode n > 0 is the section's x-invariant cos(2 pi n z / W)
+    one = load_config(_case("box", mixture__perturbation={"amplitude": 0.5, "mode": 1}))
+    np.testing.assert_allclose(interface_displacement_xz(one, x, z),
+                               0.5 * np.cos(2 * np.pi * z / 10.0), atol=1e-12)

@@ -114,5 +114,10 @@ def test_width_average_of_the_hand_off_is_the_same_on_two_ranks():
         assert set(got) == set(ref)
         for key, val in ref.items():
             np.testing.assert_allclose(got[key], val, rtol=1e-12, atol=1e-14, err_msg=key)
-        # the perturbed start is not z-invariant, so the weights matter
-        assert np.ptp(ref["f_light"]) > 0.5
+        # the perturbed start is not z-invariant, so the weights matter: f at the Q2 nodes of
+        # one y level differs from its level average by up to 0.1 and more
+        V, idx = ser.W.sub(2).collapse()
+        y = np.round(V.tabulate_dof_coordinates()[:, 0] / ser.h, 9)
+        f = ser.w.x.array[np.asarray(idx).ravel()]
+        spread = max(np.ptp(f[y == lev]) for lev in np.unique(y))
+        assert spread > 0.1, spread
