@@ -21,8 +21,9 @@ stress there is p / (1 - a tan(theta)), which is the 1D closure P = (1 - a tan(t
 exactly), and the segregation flux and diffusivity of :mod:`feseg.segregation`.
 
 Boundaries: no slip at the base; a flat free-slip lid (u_y = 0, zero tangential traction);
-periodic sides (:mod:`feseg.periodic`) or free-slip walls (u_z = 0). Zero total species flux
-through every boundary (natural). The pressure gauge is one global multiplier: the mean of p
+periodic sides (:mod:`feseg.periodic`) or side walls: free-slip (u_z = 0), no-slip (u = 0) or
+Coulomb friction (u_z = 0 and a tangential traction mu_w P against the slip). Zero total species
+flux through every boundary (natural). The pressure gauge is one global multiplier: the mean of p
 over the lid is zero, so the lid carries no mean normal load and the z-invariant state is the
 1D column's (p = 0 at the surface).
 
@@ -124,8 +125,16 @@ class CrossSectionModel(SteppedModelMixin):
         fdim = self.msh.topology.dim - 1
         top = mesh.locate_entities_boundary(self.msh, fdim,
                                             lambda x: np.isclose(x[self.iy], self.h_ref))
-        tags = mesh.meshtags(self.msh, fdim, np.sort(top), np.full(top.size, 2, dtype=np.int32))
+        walls = (mesh.locate_entities_boundary(
+            self.msh, fdim, lambda x: np.isclose(x[self.iz], 0.0) | np.isclose(x[self.iz],
+                                                                                self.width))
+            if cfg["domain.sides"] != "periodic" else np.zeros(0, dtype=np.int32))
+        ids = np.concatenate([np.full(top.size, 2), np.full(walls.size, 3)]).astype(np.int32)
+        facets = np.concatenate([top, walls]).astype(np.int32)
+        order = np.argsort(facets)
+        tags = mesh.meshtags(self.msh, fdim, facets[order], ids[order])
         self.ds_top = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=2)
+        self.ds_walls = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=3)
         # the closures (mu(I), phi(I), 1/gdot) are not polynomials: 3k + 2 by default
         qdeg = nu["quadrature_degree"] or 3 * k + 2
         self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": qdeg})
@@ -187,10 +196,25 @@ class CrossSectionModel(SteppedModelMixin):
         h = ufl.CellDiameter(self.msh) / self.k
         rate = 2.0 * a0 if self.stabilised else None
         F = self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
+        if self.cfg["domain.sides"] == "friction":
+            F += self.wall_friction(cl, tests.w_u)
         if self.ev is not None:
             F += self.ev.term([ufl.grad(fi) for fi in cl["f"][: self.N - 1]], tests.grad_w_f,
                               self.dx)
         return F
+
+    def wall_friction(self, cl: dict, w_u: object) -> object:
+        """Coulomb friction on the side walls (``domain.sides = "friction"``): the tangential
+        traction -mu_w P u_t / |u_t|_delta opposes the slip, with P the effective pressure of
+        the closures, mu_w = ``domain.wall_friction`` and |u_t|_delta = sqrt(u.u + delta^2),
+        delta = 1e-3 (u_z = 0 there, so u_t = u):
+
+            + int_walls mu_w P (u . w) / |u|_delta ds."""
+        u = cl["u"]
+        P = cl.get("P", cl["p"])
+        mu_w = fem.Constant(self.msh, PETSc.ScalarType(self.cfg["domain.wall_friction"]))
+        slip = ufl.sqrt(ufl.dot(u, u) + 1e-6)
+        return mu_w * P * ufl.dot(u, w_u) / slip * self.ds_walls
 
     def begin_attempt(self, hist: object) -> None:
         """Before each step attempt: the entropy viscosity from the last two accepted states
@@ -202,8 +226,8 @@ class CrossSectionModel(SteppedModelMixin):
         self.ev.update(st[0].x, prev.x if prev else None, st[0].t - prev.t if prev else None)
 
     def _boundary_conditions(self, top: np.ndarray) -> list[fem.DirichletBC]:
-        """No slip at the base, u_y = 0 on the lid (u = 0 for a no-slip lid), u_z = 0 on
-        free-slip side walls."""
+        """No slip at the base, u_y = 0 on the lid (u = 0 for a no-slip lid); on side walls
+        u_z = 0 (free-slip and friction walls) or u = 0 (no-slip walls)."""
         fdim = self.msh.topology.dim - 1
         base = mesh.locate_entities_boundary(self.msh, fdim,
                                              lambda x: np.isclose(x[self.iy], 0.0))
@@ -223,11 +247,16 @@ class CrossSectionModel(SteppedModelMixin):
                 (Vu, V0), fdim, top), Vu))
         else:
             bcs.append(component(1, top))
-        if self.cfg["domain.sides"] == "free-slip":
-            sides = mesh.locate_entities_boundary(
+        sides = self.cfg["domain.sides"]
+        if sides != "periodic":
+            walls = mesh.locate_entities_boundary(
                 self.msh, fdim,
                 lambda x: np.isclose(x[self.iz], 0.0) | np.isclose(x[self.iz], self.width))
-            bcs.append(component(2, sides))
+            if sides == "no-slip":
+                bcs.append(fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological(
+                    (Vu, V0), fdim, walls), Vu))
+            else:  # free-slip and friction walls: no penetration
+                bcs.append(component(2, walls))
         return bcs
 
     def _build_solver(self, nu: dict) -> None:

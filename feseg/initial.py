@@ -173,8 +173,9 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
 
     ``mixture.perturbation`` (amplitude A, mode n, shift s, seed):
     * periodic sides: n > 0 gives eta = A cos(2 pi n (z - s) / W);
-    * free-slip walls: n > 0 gives eta = A cos(pi n z / W), the wall modes (n half-wavelengths;
-      a box of width W/2 with walls then holds the periodic mode-1 state of width W);
+    * side walls (free-slip, no-slip, friction): n > 0 gives eta = A cos(pi n z / W), the wall
+      modes (n half-wavelengths; a box of width W/2 with walls then holds the periodic mode-1
+      state of width W);
     * n = 0: a seeded random sum of the modes m = 1..W/2 (wavelengths down to 2 d) with normal
       amplitudes and uniform phases, scaled so that max |eta| = A.
     A = 0 gives the z-invariant state.
@@ -184,7 +185,7 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     z = np.asarray(z, dtype=float)
     if A == 0:
         return np.zeros_like(z)
-    walls = cfg["domain.sides"] == "free-slip"
+    walls = cfg["domain.sides"] != "periodic"
     if n > 0:
         return A * np.cos((math.pi if walls else 2 * math.pi) * n * (z - p["shift"]) / W)
     rng = np.random.default_rng(p["seed"])

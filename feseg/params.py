@@ -35,7 +35,8 @@ COMPOSITION_TOL = 1.0e-4
 REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
-    "domain": {"kind": "column", "width": 20.0, "length": 20.0, "sides": "periodic"},
+    "domain": {"kind": "column", "width": 20.0, "length": 20.0, "sides": "periodic",
+               "wall_friction": 0.3},
     "chute": {"theta_deg": 25.0, "h_min": 24.0},
     "mixture": {
         "initial": "mixed",
@@ -106,7 +107,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 
 _CHOICES = {
     "domain.kind": ("column", "cross-section", "box"),
-    "domain.sides": ("periodic", "free-slip"),
+    "domain.sides": ("periodic", "free-slip", "no-slip", "friction"),
     "mixture.initial_velocity": ("rest", "bagnold"),
     "rheology.anisotropy": ("variable", "constant", "off"),
     "rheology.regularisation": ("none", "barker-gray-2017"),
@@ -528,8 +529,12 @@ def _validate_domain(merged: dict) -> None:
     if dom["kind"] == "box" and dom["sides"] != "periodic" and mode == 0 and amp > 0:
         raise ConfigError("mixture.perturbation.mode", "0 (random oblique modes) needs "
                           'domain.sides = "periodic" in the box; use a wall mode n >= 1')
-    if dom["sides"] == "free-slip" and shift != 0:
-        raise ConfigError("mixture.perturbation.shift", "must be 0 with free-slip walls (the "
+    mw = dom["wall_friction"]
+    if isinstance(mw, bool) or not isinstance(mw, (int, float)) or not 0 < mw <= 2.0:
+        raise ConfigError("domain.wall_friction", f"must be a number in (0, 2] (got {mw!r})")
+    dom["wall_friction"] = float(mw)
+    if dom["sides"] != "periodic" and shift != 0:
+        raise ConfigError("mixture.perturbation.shift", "must be 0 with side walls (the "
                           "wall modes are pinned to the walls)")
     pert["amplitude"], pert["shift"] = float(amp), float(shift)
 

@@ -168,7 +168,8 @@ def test_two_ranks_give_the_serial_box():
 
 @pytest.mark.parametrize("key,value", [
     ("domain.length", 0.0), ("domain.length", "long"), ("numerics.cells_x", 1),
-    ("numerics.cells_x", 2.5),
+    ("numerics.cells_x", 2.5), ("domain.wall_friction", 0.0), ("domain.wall_friction", 3.0),
+    ("domain.sides", "sticky"),
 ])
 def test_bad_box_input_names_the_key(key, value):
     cfg = _case("box")

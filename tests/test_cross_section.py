@@ -267,3 +267,42 @@ def test_a_lagged_jacobian_gives_the_same_solution():
             assert b[key] == pytest.approx(a[key], rel=1e-3, abs=1e-6), (a["t"], key)
     with pytest.raises(ConfigError, match=r"numerics\.jacobian_lag_persists"):
         load_config(_case(), ["numerics.jacobian_lag_persists=3"])
+
+
+def _flume(sides: str, prefix: str, wall_friction: float = 0.3):
+    """A monodisperse layer from rest between side walls 10 d apart, t = 0..20."""
+    cfg = {"mixture": {"names": ["grain"], "density_ratios": [1.0], "composition": [1.0]},
+           "domain": {"kind": "cross-section", "sides": sides, "wall_friction": wall_friction,
+                      "width": 10.0},
+           "numerics": {"cells": 8, "cells_z": 6, "t_end": 20.0, "quadrature_degree": 4},
+           "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
+                      "xdmf_every": 1e9, "checkpoint_every": 1e9}}
+    return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix)
+
+
+@pytest.mark.slow
+def test_side_walls_slow_the_flow_in_order_and_keep_it_symmetric():
+    """Walls 10 d apart on a 24 d layer (a Janssen-like channel): free-slip walls leave the
+    z-invariant column (v_avg 1.50 at t = 20), Coulomb friction walls slow it the more the
+    larger mu_w (0.475 at mu_w = 0.05, 0.037 at 0.3) and no-slip walls most (0.019, u = 0 on
+    the walls); the flow stays mirror-symmetric about z = W/2, and a friction wall slips."""
+    runs = {"free-slip": _flume("free-slip", "fl_fs_"),
+            "friction 0.05": _flume("friction", "fl_f05_", 0.05),
+            "friction 0.3": _flume("friction", "fl_f3_", 0.3),
+            "no-slip": _flume("no-slip", "fl_ns_")}
+    v = {k: r.rows[-1]["v_avg"] for k, r in runs.items()}
+    assert v["free-slip"] > v["friction 0.05"] > v["friction 0.3"] > v["no-slip"] > 0, v
+    for key, r in runs.items():
+        m = r.model
+        V, idx = m.W.sub(0).collapse()
+        X = np.round(V.tabulate_dof_coordinates()[:, :2], 9)
+        u = m.w.x.array[np.asarray(idx).ravel()].reshape(-1, 3)
+        mirror = {tuple(x): i for i, x in enumerate(X)}
+        j = np.array([mirror[(x[0], round(10.0 - x[1], 9))] for x in X])
+        np.testing.assert_allclose(u[j, 0], u[:, 0], rtol=0, atol=1e-9, err_msg=key)
+        np.testing.assert_allclose(u[j, 2], -u[:, 2], rtol=0, atol=1e-9, err_msg=key)
+        wall = (X[:, 1] == 0.0) | (X[:, 1] == 10.0)
+        if key == "no-slip":
+            assert np.abs(u[wall]).max() == 0.0
+        else:
+            assert np.abs(u[wall, 2]).max() == 0.0 and u[wall, 0].max() > 0.1  # slips
