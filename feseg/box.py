@@ -76,7 +76,13 @@ class BoxModel(CrossSectionModel):
 
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
-        """The hexahedral box of :func:`box_mesh`."""
+        """The hexahedral box of :func:`box_mesh`, or (``numerics.mesh = "gmsh"``) the same
+        built by gmsh (:func:`feseg.gmsh_mesh.box`)."""
+        if nu["mesh"] == "gmsh":
+            from feseg import gmsh_mesh
+
+            return gmsh_mesh.box(self.comm, self.nx, nu["cells"], self.nz, self.length,
+                                 self.h_ref, self.width, nu["surface_grading"])[0]
         return box_mesh(self.comm, (self.nx, nu["cells"], self.nz), self.length,
                         self.h_ref, self.width, nu["surface_grading"])
 

@@ -150,7 +150,14 @@ class CrossSectionModel(SteppedModelMixin):
 
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
-        """The (y, z) quadrilateral mesh of :func:`section_mesh`."""
+        """The (y, z) quadrilateral mesh of :func:`section_mesh`, or (``numerics.mesh =
+        "gmsh"``) the same built by gmsh (:func:`feseg.gmsh_mesh.section`), optionally graded
+        toward the side walls (``numerics.wall_grading``)."""
+        if nu["mesh"] == "gmsh":
+            from feseg import gmsh_mesh
+
+            return gmsh_mesh.section(self.comm, nu["cells"], self.nz, self.h_ref, self.width,
+                                     nu["surface_grading"], nu["wall_grading"])[0]
         return section_mesh(self.comm, nu["cells"], self.nz, self.h_ref, self.width,
                             nu["surface_grading"])
 
@@ -370,12 +377,19 @@ class CrossSectionModel(SteppedModelMixin):
         self._top = top
 
     def _plane_weights(self, X: np.ndarray) -> np.ndarray:
-        """Trapezoid weights of the uniform Q1 node rows across the section: 1/2 at z = 0 and
-        z = W (and per further horizontal axis of the mesh, at its faces)."""
+        """Trapezoid weights of the Q1 node rows across the section, per horizontal axis:
+        1/2 at z = 0 and z = W and 1 inside for uniform rows (and per further horizontal axis
+        of the mesh likewise); for graded rows (a wall-graded flume) half the sum of the two
+        neighbouring spacings."""
         w = np.ones(X.shape[0])
         for axis, (lo, hi) in self._horizontal_extent().items():
-            face = np.isclose(X[:, axis], lo) | np.isclose(X[:, axis], hi)
-            w *= np.where(face, 0.5, 1.0)
+            levels, inv = np.unique(np.round(X[:, axis], 9), return_inverse=True)
+            gaps = np.diff(levels)
+            if np.allclose(gaps, gaps[0], rtol=1e-6):
+                face = np.isclose(X[:, axis], lo) | np.isclose(X[:, axis], hi)
+                w *= np.where(face, 0.5, 1.0)
+            else:
+                w *= (0.5 * (np.r_[0.0, gaps] + np.r_[gaps, 0.0]))[inv.ravel()]
         return w
 
     def _horizontal_extent(self) -> dict[int, tuple[float, float]]:

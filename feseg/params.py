@@ -61,6 +61,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "cells": 100,
         "cells_z": 0,
         "cells_x": 0,
+        "mesh": "builtin",
+        "wall_grading": 0.0,
         "degree": 2,
         "t_start": 0.0,
         "t_end": 6000.0,
@@ -108,6 +110,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 _CHOICES = {
     "domain.kind": ("column", "cross-section", "box"),
     "domain.sides": ("periodic", "free-slip", "no-slip", "friction"),
+    "numerics.mesh": ("builtin", "gmsh"),
     "mixture.initial_velocity": ("rest", "bagnold"),
     "rheology.anisotropy": ("variable", "constant", "off"),
     "rheology.regularisation": ("none", "barker-gray-2017"),
@@ -505,6 +508,13 @@ def _validate_domain(merged: dict) -> None:
             or not 0 < length <= 1e4):
         raise ConfigError("domain.length", f"must be a number in (0, 1e4] d (got {length!r})")
     dom["length"] = float(length)
+    _choice(merged, "numerics.mesh")
+    _num(merged, "numerics.wall_grading", 0.0, 0.9)
+    if nu["wall_grading"] > 0 and (nu["mesh"] != "gmsh" or dom["sides"] == "periodic"
+                                   or dom["kind"] != "cross-section"):
+        raise ConfigError("numerics.wall_grading", 'grades a walled cross-section toward its '
+                          'side walls: needs numerics.mesh = "gmsh", domain.kind = '
+                          '"cross-section" and domain.sides other than "periodic"')
     cx = nu["cells_x"]
     if isinstance(cx, bool) or not isinstance(cx, int) or not 0 <= cx <= 10**5 or cx == 1:
         raise ConfigError("numerics.cells_x", "must be an integer >= 2, or 0 for cells of "
