@@ -25,4 +25,4 @@ test-mpi: setup
 	$(MPIEXEC) -n 2 $(PY) -m mpi4py -m pytest -q -m mpi tests
 
 lint: setup
-	$(VENV)/bin/ruff check feseg tests demos benchmarks
+	$(VENV)/bin/ruff check feseg tests demos benchmarks meshes
