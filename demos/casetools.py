@@ -317,6 +317,17 @@ def exact_steady_ycom(cfg: Config, n: int = 20001) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------- figures
+def crossing(t, a, b) -> float:
+    """First time a - b changes sign from negative to positive (linear interpolation); inf if
+    it never does."""
+    d = np.asarray(a) - np.asarray(b)
+    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
+    if idx.size == 0:
+        return math.inf
+    i = idx[0]
+    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
+
+
 def pyplot():
     import matplotlib
 

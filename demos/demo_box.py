@@ -91,16 +91,6 @@ def run(config: str, key: str, extra: list[str]) -> tuple[dict | None, float]:
     return cols, wall
 
 
-def crossing(t, a, b) -> float:
-    """First time a - b changes sign from negative to positive (linear interpolation)."""
-    d = np.asarray(a) - np.asarray(b)
-    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
-    if idx.size == 0:
-        return math.inf
-    i = idx[0]
-    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
-
-
 def rate(t, e, t0, t1) -> float:
     """Least-squares slope of ln e over [t0, t1]: the energy's e-folding rate (2 sigma)."""
     m = (t >= t0) & (t <= t1) & (e > 0)
@@ -150,7 +140,7 @@ if ROOT0:
                  abs(box["ycom_light"][k] - sec["ycom_light"][j]), 0.0, 0.05)
     drift = max(np.ptp(box[f"mean_f_{n}"]) for n in ("light", "heavy"))
     checks.check("box: largest drift of a species' mean", drift, 0.0, 1e-9, "conservation")
-    t_cross = crossing(t, box["ycom_light"], box["ycom_heavy"])
+    t_cross = ct.crossing(t, box["ycom_light"], box["ycom_heavy"])
     checks.check("box: overturns (y_com light passes heavy) by t = 500", t_cross, 0.0, 500.0,
                  full=True)
     checks.compare("box: crossing time against the DEM window", t_cross, *DEM_WINDOW,

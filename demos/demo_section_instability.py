@@ -82,16 +82,6 @@ def say(*a):
         print(*a, flush=True)
 
 
-def crossing(t, a, b):
-    """First time a - b changes sign from negative to positive (linear interpolation)."""
-    d = np.asarray(a) - np.asarray(b)
-    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
-    if idx.size == 0:
-        return math.inf
-    i = idx[0]
-    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
-
-
 def finished(outdir, cfg):
     """True if ``outdir`` holds a completed run of exactly ``cfg`` (then it is reused:
     ``--fresh`` reruns everything)."""
@@ -170,8 +160,8 @@ sec, wall_2d = run("section_binary_r2_25deg_light_near_base.toml", "binary_secti
 if ROOT0:
     plot_run(root / "binary_section", dpi=ct.DPI)
     t1, t2 = col["t"], sec["t"]
-    cross_1d = crossing(t1, col["ycom_light"], col["ycom_heavy"])
-    cross_2d = crossing(t2, sec["ycom_light"], sec["ycom_heavy"])
+    cross_1d = ct.crossing(t1, col["ycom_light"], col["ycom_heavy"])
+    cross_2d = ct.crossing(t2, sec["ycom_light"], sec["ycom_heavy"])
     say(f"y_com cross: 2D t = {cross_2d:.1f}, 1D t = {cross_1d:.1f}")
     checks.check("binary: 1D crossing time", cross_1d, 2000, 2900, "paper: 1D ~ 2400")
     checks.check("binary: 2D crossing time inside the DEM window", cross_2d, *DEM_WINDOW,
@@ -254,8 +244,8 @@ if ROOT0:
     th = dict(layer)
     checks.check("ternary: pure-light layer grows from t = 300 to 500", th.get(500.0, 0.0)
                  - th.get(300.0, 0.0), 0.0, math.inf, "paper: grows until t ~ 500", full=True)
-    c3 = crossing(col3["t"], col3["ycom_light"], col3["ycom_heavy"])
-    c3_2d = crossing(sec3["t"], sec3["ycom_light"], sec3["ycom_heavy"])
+    c3 = ct.crossing(col3["t"], col3["ycom_light"], col3["ycom_heavy"])
+    c3_2d = ct.crossing(sec3["t"], sec3["ycom_light"], sec3["ycom_heavy"])
     say(f"ternary light/heavy y_com cross: 2D t = {c3_2d:.1f}, 1D t = {c3:.1f}")
     checks.check("ternary: 2D light/heavy crossing / 1D", c3_2d / c3, 0.0, 0.3,
                  "quick segregation in 2D")

@@ -379,38 +379,17 @@ def _velocity_figure(cols: dict[str, np.ndarray], path: Path, title: str,
 def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
                       dpi: int = DPI) -> list[Path]:
     """f_i(y, z) of the cross-section at each profile time (rows: species, columns: times),
-    with the in-plane velocity (u_y, u_z) as arrows: the paper's DEM snapshots."""
-    import matplotlib.tri as mtri
-
-    plt = _pyplot()
+    with the in-plane velocity (u_y, u_z) as arrows: the paper's DEM snapshots (for the box:
+    its y-z slice at x = 0)."""
     snaps = sorted(((float(g.attrs["t"]), g) for g in fh["snapshots"].values()),
                    key=lambda p: p[0])
-    ns, nt = len(names), len(snaps)
-    fig, axes = plt.subplots(ns, nt, figsize=(1.9 * nt + 1.2, 2.3 * ns + 0.6), squeeze=False,
-                             sharex=True, sharey=True, layout="constrained")
-    for j, (t, g) in enumerate(snaps):
-        y, z = g["y"][:], g["z"][:]
-        tri = mtri.Triangulation(z, y)
-        uy, uz = g["u_y"][:], g["u_z"][:]
-        arrows = _lattice(y, z, 12)
-        for i, name in enumerate(names):
-            ax = axes[i, j]
-            im = ax.tripcolor(tri, g[f"f_{name}"][:], shading="gouraud", cmap=CMAP,
-                              vmin=0.0, vmax=1.0)
-            if np.abs(uy).max() + np.abs(uz).max() > 0:
-                ax.quiver(z[arrows], y[arrows], uz[arrows], uy[arrows], color="w",
-                          alpha=0.7, width=0.006)
-            ax.set_aspect("equal")
-            if i == 0:
-                ax.set_title(f"t = {t:g}", fontsize=9)
-            if j == 0:
-                ax.set_ylabel(f"{concentration_label(name, names)}\n$y/d$", fontsize=8)
-            if i == ns - 1:
-                ax.set_xlabel("$z/d$")
-    fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
+
+    def plane(g: Any) -> tuple:
+        return g["z"][:], g["y"][:], g["u_z"][:], g["u_y"][:], ""
+
     box = any("xy_x" in g for _, g in snaps)
-    _suptitle(fig, "y-z slice at x = 0" if box else "cross-section snapshots", title)
-    return _save(fig, path, dpi)
+    return _slice_figure(snaps, names, plane, "$z/d$", path,
+                         "y-z slice at x = 0" if box else "cross-section snapshots", title, dpi)
 
 
 def box_xy_snapshots(fh: Any, names: list[str], path: Path, title: str,
@@ -418,29 +397,40 @@ def box_xy_snapshots(fh: Any, names: list[str], path: Path, title: str,
     """f_i(x, y) of the box's x-y slice at z = 0 at each profile time (rows: species, columns:
     times), with the in-plane velocity minus its slice average along x (u_x - <u_x>, u_y) as
     arrows (the downslope shear itself would hide the rolls): the paper's x-y DEM snapshots."""
+    snaps = sorted(((float(g.attrs["t"]), g) for g in fh["snapshots"].values()
+                    if "xy_x" in g), key=lambda p: p[0])
+
+    def plane(g: Any) -> tuple:
+        x, y, ux = g["xy_x"][:], g["xy_y"][:], g["xy_u_x"][:]
+        _, inv = np.unique(np.round(y, 6), return_inverse=True)
+        once = x < x.max() - 1e-9 * max(x.max(), 1.0)  # x = L repeats x = 0 (periodic)
+        mean = np.bincount(inv[once], ux[once]) / np.bincount(inv[once])
+        return x, y, ux - mean[inv], g["xy_u_y"][:], "xy_"
+
+    return _slice_figure(snaps, names, plane, "$x/d$ (downslope)", path, "x-y slice at z = 0",
+                         title, dpi)
+
+
+def _slice_figure(snaps: list, names: list[str], plane: Any, xlabel: str, path: Path,
+                  what: str, title: str, dpi: int) -> list[Path]:
+    """A grid of f_i on a slice (rows: species, columns: times) with velocity arrows;
+    ``plane(group) -> (horizontal, y, u_horizontal, u_y, key prefix of f)``."""
     import matplotlib.tri as mtri
 
     plt = _pyplot()
-    snaps = sorted(((float(g.attrs["t"]), g) for g in fh["snapshots"].values()
-                    if "xy_x" in g), key=lambda p: p[0])
     ns, nt = len(names), len(snaps)
     fig, axes = plt.subplots(ns, nt, figsize=(1.9 * nt + 1.2, 2.3 * ns + 0.6), squeeze=False,
                              sharex=True, sharey=True, layout="constrained")
     for j, (t, g) in enumerate(snaps):
-        x, y = g["xy_x"][:], g["xy_y"][:]
-        tri = mtri.Triangulation(x, y)
-        ux, uy = g["xy_u_x"][:], g["xy_u_y"][:]
-        _, inv = np.unique(np.round(y, 6), return_inverse=True)
-        once = x < x.max() - 1e-9 * max(x.max(), 1.0)  # x = L repeats x = 0 (periodic)
-        mean = np.bincount(inv[once], ux[once]) / np.bincount(inv[once])
-        dux = ux - mean[inv]
-        arrows = _lattice(y, x, 12)
+        h, y, uh, uy, pre = plane(g)
+        tri = mtri.Triangulation(h, y)
+        arrows = _lattice(y, h, 12)
         for i, name in enumerate(names):
             ax = axes[i, j]
-            im = ax.tripcolor(tri, g[f"xy_f_{name}"][:], shading="gouraud", cmap=CMAP,
+            im = ax.tripcolor(tri, g[f"{pre}f_{name}"][:], shading="gouraud", cmap=CMAP,
                               vmin=0.0, vmax=1.0)
-            if np.abs(dux).max() + np.abs(uy).max() > 0:
-                ax.quiver(x[arrows], y[arrows], dux[arrows], uy[arrows], color="w",
+            if np.abs(uh).max() + np.abs(uy).max() > 0:
+                ax.quiver(h[arrows], y[arrows], uh[arrows], uy[arrows], color="w",
                           alpha=0.7, width=0.006)
             ax.set_aspect("equal")
             if i == 0:
@@ -448,9 +438,9 @@ def box_xy_snapshots(fh: Any, names: list[str], path: Path, title: str,
             if j == 0:
                 ax.set_ylabel(f"{concentration_label(name, names)}\n$y/d$", fontsize=8)
             if i == ns - 1:
-                ax.set_xlabel("$x/d$ (downslope)")
+                ax.set_xlabel(xlabel)
     fig.colorbar(im, ax=axes, shrink=0.8, label="concentration")
-    _suptitle(fig, "x-y slice at z = 0", title)
+    _suptitle(fig, what, title)
     return _save(fig, path, dpi)
 
 
