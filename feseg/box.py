@@ -31,6 +31,7 @@ import ufl
 from dolfinx import fem, la, mesh
 
 from feseg import initial
+from feseg.chute import grade_towards_surface
 from feseg.cross_section import CrossSectionModel
 from feseg.mixture_flow import GranularMixture, Mixture
 from feseg.params import Config
@@ -46,9 +47,7 @@ def box_mesh(comm: MPI.Comm, n: tuple[int, int, int], length: float, h: float, w
     in y with the map of :func:`feseg.chute.interval_mesh`."""
     msh = mesh.create_box(comm, [np.zeros(3), np.array([length, h, width])], list(n),
                           mesh.CellType.hexahedron, ghost_mode=mesh.GhostMode.shared_facet)
-    if grading > 0:
-        xi = msh.geometry.x[:, 1] / h
-        msh.geometry.x[:, 1] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
+    grade_towards_surface(msh, 1, h, grading)
     return msh
 
 

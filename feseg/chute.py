@@ -239,10 +239,16 @@ def interval_mesh(comm: MPI.Comm, cells: int, h: float, grading: float) -> mesh.
     """Interval [0, h]; ``grading`` g in [0, 1) refines towards the free surface with the map
     y = h [(1 - g) xi + g (1 - (1 - xi)^2)] (cell size near y = h shrinks by 1 - g)."""
     msh = mesh.create_interval(comm, cells, [0.0, h], ghost_mode=mesh.GhostMode.shared_facet)
-    if grading > 0:
-        xi = msh.geometry.x[:, 0] / h
-        msh.geometry.x[:, 0] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
+    grade_towards_surface(msh, 0, h, grading)
     return msh
+
+
+def grade_towards_surface(msh: mesh.Mesh, axis: int, h: float, grading: float) -> None:
+    """Move the nodes of a mesh on 0 <= x[axis] <= h by y = h [(1 - g) xi + g (1 - (1 - xi)^2)],
+    xi = x[axis] / h (nothing for g = 0): the grading of every model's mesh."""
+    if grading > 0:
+        xi = msh.geometry.x[:, axis] / h
+        msh.geometry.x[:, axis] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
 
 
 class ChuteModel(SteppedModelMixin):

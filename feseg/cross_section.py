@@ -44,7 +44,7 @@ import ufl
 from dolfinx import fem, la, mesh
 
 from feseg import initial, rheology
-from feseg.chute import SteppedModelMixin, newton_options, reason_name
+from feseg.chute import SteppedModelMixin, grade_towards_surface, newton_options, reason_name
 from feseg.entropy_viscosity import EntropyViscosity
 from feseg.linear_solvers import attach_splits
 from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
@@ -64,9 +64,7 @@ def section_mesh(comm: MPI.Comm, ny: int, nz: int, h: float, width: float,
     msh = mesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([h, width])], [ny, nz],
                                 mesh.CellType.quadrilateral,
                                 ghost_mode=mesh.GhostMode.shared_facet)
-    if grading > 0:
-        xi = msh.geometry.x[:, 0] / h
-        msh.geometry.x[:, 0] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
+    grade_towards_surface(msh, 0, h, grading)
     return msh
 
 

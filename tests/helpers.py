@@ -44,3 +44,15 @@ def on_root(comm: MPI.Comm, check) -> None:
     err = comm.bcast(err, root=0)
     if err is not None:
         raise AssertionError(f"on rank 0:\n{err}")
+
+
+def interpolate_sub(model, sub: int, expr) -> None:
+    """Set sub-space ``sub`` of ``model.w`` to the interpolant of the UFL expression ``expr``
+    (a manufactured solution's start)."""
+    import numpy as np
+    from dolfinx import fem
+
+    V, idx = model.W.sub(sub).collapse()
+    f = fem.Function(V)
+    f.interpolate(fem.Expression(expr, V.element.interpolation_points))
+    model.w.x.array[np.asarray(idx)] = f.x.array

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import ufl
 from dolfinx import fem
+from helpers import interpolate_sub
 
 from feseg import kinematics
 from feseg.box import MESH_AXES, BoxModel
@@ -73,13 +74,6 @@ def _config(n: int):
     })
 
 
-def _interpolate(model, sub: int, expr) -> None:
-    V, idx = model.W.sub(sub).collapse()
-    f = fem.Function(V)
-    f.interpolate(fem.Expression(expr, V.element.interpolation_points))
-    model.w.x.array[np.asarray(idx)] = f.x.array
-
-
 def solve_mms(comm: MPI.Comm, n: int) -> dict:
     """Steady MMS on n^3 cells from 0.8 u_e, 1.1 p_e; the L2 errors of u and p."""
     model = BoxModel(_config(n), comm, prefix=f"boxmms{n}_", source=source)
@@ -88,8 +82,8 @@ def solve_mms(comm: MPI.Comm, n: int) -> dict:
     ue, pe = exact(model.msh)
     lid = fem.assemble_scalar(fem.form(pe * model.ds_top))
     model.problem.multiplier_value = comm.allreduce(lid, op=MPI.SUM)
-    _interpolate(model, 0, 0.8 * ue)
-    _interpolate(model, 1, 1.1 * pe)
+    interpolate_sub(model, 0, 0.8 * ue)
+    interpolate_sub(model, 1, 1.1 * pe)
     model.w.x.scatter_forward()
     reason, its, _ = model.solve()
     uh, ph = ufl.split(model.w)[:2]
