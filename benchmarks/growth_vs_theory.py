@@ -68,6 +68,11 @@ from feseg.params import Config, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "demos" / "configs" / "section_binary_r2_25deg_light_near_base.toml"
+#: the solver settings the results (benchmarks/results/growth_vs_theory.md) were measured with:
+#: the demo config's until it took the Jacobian lag 10, Newton 1e-6 and quadrature 6 of
+#: docs/work-precision-2d.md. With those, the CI case's sigma moves by 9e-4 relative and its
+#: s / sigma - 1 from -2.36 % to -2.40 %, past the bounds of tests/test_growth_vs_theory.py
+SOLVER = {"numerics.jacobian_lag": 3, "numerics.snes_rtol": 1e-9, "numerics.quadrature_degree": 0}
 RESULTS = ROOT / "benchmarks" / "results"
 RUNS = ROOT / "out" / "growth_vs_theory"
 FIGURE = ROOT / "docs" / "figures" / "growth_vs_theory.png"
@@ -144,7 +149,7 @@ CASES = {c.name: c for c in [
 def case_config(c: Case) -> Config:
     """The demo config with the case's mesh, box, single mode and dt cap; outputs every 1."""
     return load_config(CONFIG, {
-        "numerics.cells": c.ny, "numerics.cells_z": c.nz, "domain.width": c.width,
+        **SOLVER, "numerics.cells": c.ny, "numerics.cells_z": c.nz, "domain.width": c.width,
         "domain.sides": c.sides, "numerics.t_end": c.t_end, "numerics.dt_max": c.dt_max,
         "mixture.perturbation": {"amplitude": 0.0 if c.t0 else c.amplitude, "mode": c.mode,
                                  "shift": 0.0, "seed": 0}, "numerics.t_start": c.t0,
@@ -186,7 +191,7 @@ def eigen_seeded_model(c: Case) -> tuple[type, float]:
         state_at,
     )
 
-    base_cfg = load_config(CONFIG, {"numerics.cells": c.ny})
+    base_cfg = load_config(CONFIG, {**SOLVER, "numerics.cells": c.ny})
     col, states = column_evolution(base_cfg, c.t0, c.dt_max, prefix=f"gvt_seed_{c.ny}_")
     x, h0 = state_at(states, c.t0)
     col.set_height(h0)
@@ -309,7 +314,7 @@ def run_theory(ny: int, dt_max: float, t_end: float = T_END, every: float = 2.0,
     from feseg.stability_scan import sigma_along
 
     out.mkdir(parents=True, exist_ok=True)
-    cfg = load_config(CONFIG, {"numerics.cells": ny})
+    cfg = load_config(CONFIG, {**SOLVER, "numerics.cells": ny})
     tic = time.perf_counter()
     ev = sigma_along(cfg, np.arange(0.0, t_end + 1e-9, every), wavelengths, dt_max=dt_max,
                      prefix=f"gvt_lsa_{ny}_")

@@ -90,9 +90,13 @@ VARIANTS: dict[str, dict[str, object]] = {  # in the order they run (cheap first
     "m12": {"numerics.cells": 12, "numerics.cells_z": 10},
 }
 
-#: the same for every run: to t = 520, no XDMF, few profiles, no checkpoints
+#: the same for every run: to t = 520, no XDMF, few profiles, no checkpoints, and the demo
+#: config's solver settings of the study (Jacobian lag 3, Newton 1e-9, automatic quadrature 8),
+#: which the CSV's rows were run with: the config now has lag 10, 1e-6 and 6
+#: (docs/work-precision-2d.md, "The 5-minute demo target")
 COMMON = {"numerics.t_end": T_END, "output.xdmf_every": 1e9, "output.checkpoint_every": 1e9,
-          "output.profile_times": "[500.0]", "output.progress_every_s": 30.0}
+          "output.profile_times": "[500.0]", "output.progress_every_s": 30.0,
+          "numerics.jacobian_lag": 3, "numerics.snes_rtol": 1e-9, "numerics.quadrature_degree": 0}
 
 
 def command(name: str, ranks: int) -> list[str]:
