@@ -6,6 +6,15 @@
     python -m benchmarks.box_cost lu [--cells 8,10]
         MUMPS factorisation time and memory of the reduced bordered Jacobian at the initial
         state of the coarse light-near-base box with n x 1.2n x n cells.
+    python -m benchmarks.box_cost solvers [--cells 5,10] [--dt 5]
+                                          [--solvers mumps,schur-lu,schur-gamg,schur-gamg-node]
+        One Newton linear solve J dx = -F at the initial (Bagnold) state, a BDF1 step of dt,
+        with each ``numerics.linear_solver``: set-up (the factorisation or the preconditioner)
+        and solve time, Krylov iterations (at most 400), and the error against the first
+        solver's solution. ``schur-gamg-node`` is ``schur-gamg`` with the [u, f] split
+        ordered node by node, (u_x, u_y, u_z, f_1..) at each Q2 node, with that block size and
+        the near-null space of the constant fields composed on it (so that GAMG aggregates
+        nodes, not components), and up to 10 GMRES iterations on GAMG to 1e-2 for that block.
 
 JIT time is reported apart (the ``compile`` column).
 """
@@ -21,10 +30,12 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx.fem.petsc
+import numpy as np
 import ufl
 from dolfinx import fem
 
 from feseg.box import BoxModel
+from feseg.linear_solvers import ksp_options, split_index_sets
 from feseg.params import load_config
 
 CONFIG = "demos/configs/box_binary_r2_25deg_light_near_base.toml"
@@ -98,6 +109,96 @@ def lu(cells: list[int]) -> None:
         ksp.destroy()
 
 
+def node_split(W, pm, multiplier: bool) -> tuple[PETSc.IS, PETSc.IS]:
+    """The splits of :func:`feseg.linear_solvers.split_index_sets` with [u, f] node by node,
+    block size 3 + N - 1 and a near-null space (see ``schur-gamg-node``)."""
+    comm = pm.comm
+    _, p1 = split_index_sets(W, pm, multiplier)
+    Vu, pu = W.sub(0).collapse()
+    Vf, pf = W.sub(2).collapse()
+    Xu, Xf = Vu.tabulate_dof_coordinates(), Vf.tabulate_dof_coordinates()
+    ou, of = (np.lexsort(np.round(X, 10).T[::-1]) for X in (Xu, Xf))
+    assert np.allclose(Xu[ou], Xf[of], atol=1e-8), "u and f do not share nodes"
+    nodes = np.hstack([np.asarray(pu, dtype=np.int64).reshape(-1, 3)[ou],
+                       np.asarray(pf, dtype=np.int64).reshape(Xf.shape[0], -1)[of]])
+    keep = np.zeros(pm.n_owned, dtype=bool)
+    keep[pm.nonslaves] = True
+    own = nodes[:, 0] < pm.n_owned
+    own[own] = keep[nodes[own, 0]]
+    bs = nodes.shape[1]
+    idx = pm.col[nodes[own].ravel()].astype(PETSc.IntType)
+    is0 = PETSc.IS().createGeneral(idx, comm=comm)
+    is0.setBlockSize(bs)
+    vecs = []
+    for c in range(bs):
+        v = PETSc.Vec().createMPI((idx.size, PETSc.DETERMINE), comm=comm)
+        v.array[:] = 0.0
+        v.array[c::bs] = 1.0
+        v.normalize()
+        vecs.append(v)
+    is0.compose("nearnullspace", PETSc.NullSpace().create(vectors=vecs, comm=comm))
+    return is0, p1
+
+
+def solvers(cells: list[int], names: list[str], dt: float, extra_opts: dict) -> None:
+    """Set-up and solve time of each linear solver on the same bordered reduced Jacobian and
+    Newton right-hand side -F(x0), at the initial state; error against the first (LU)."""
+    comm = MPI.COMM_WORLD
+    for n in cells:
+        m = BoxModel(_config(n, round(1.2 * n), n, 6), comm, prefix=f"bc_s{n}_")
+        m.set_initial_state(m.cfg)
+        m.alpha[0].value, m.alpha[1].value = 1.0 / dt, -1.0 / dt  # BDF1
+        m.w_n.x.array[:] = m.w.x.array
+        prob = m.problem
+        prob.pm.bc_values(prob._bcs, prob._gr, prob._u)
+        Jm = prob._Jaug if prob._lam else prob._Jr
+        x0 = prob._x
+        prob.pm.to_reduced(m.w, prob._xr)
+        x0.array[: prob.pm.n_local] = prob._xr.array_r
+        prob._jacobian(m.snes, x0, Jm, Jm)
+        rhs = Jm.createVecLeft()
+        prob._residual(m.snes, x0, rhs)
+        rhs.scale(-1.0)
+        ref = None
+        for name in names:
+            pre = f"bc_s{n}_{name.replace('-', '')}_"
+            opts = PETSc.Options()
+            solver = name.removesuffix("-node")
+            extra = ({"fieldsplit_0_ksp_type": "gmres", "fieldsplit_0_ksp_max_it": 10,
+                      "fieldsplit_0_ksp_rtol": 1e-2, "fieldsplit_0_pc_gamg_threshold": 0.02}
+                     if name.endswith("-node") else {})
+            merged = {**ksp_options(solver, comm, saddle_point=True), **extra, **extra_opts}
+            for k, v in merged.items():
+                opts[pre + k] = v
+            ksp = PETSc.KSP().create(comm)
+            ksp.setOptionsPrefix(pre)
+            ksp.setOperators(Jm)
+            ksp.setFromOptions()
+            if ksp.getPC().getType() == PETSc.PC.Type.FIELDSPLIT:
+                split = node_split if name.endswith("-node") else split_index_sets
+                is0, is1 = split(m.W, prob.pm, True)
+                ksp.getPC().setFieldSplitIS(("0", is0), ("1", is1))
+            sol = rhs.duplicate()
+            t0 = time.perf_counter()
+            ksp.setUp()
+            t1 = time.perf_counter()
+            ksp.solve(rhs, sol)
+            t2 = time.perf_counter()
+            reason = ksp.getConvergedReason()
+            if ref is None:
+                ref, err = sol, 0.0
+            else:
+                d = sol.copy()
+                d.axpy(-1.0, ref)
+                err = d.norm() / ref.norm()
+            if comm.rank == 0:
+                print(f"{n} x {round(1.2 * n)} x {n} cells, {Jm.getSize()[0]} unknowns, "
+                      f"{comm.size} rank(s), {name}: set-up {t1 - t0:.2f} s, solve "
+                      f"{t2 - t1:.3f} s, {ksp.getIterationNumber()} Krylov its, reason "
+                      f"{reason}, error {err:.1e}", flush=True)
+            ksp.destroy()
+
+
 def main() -> None:
     """Command line (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -107,11 +208,20 @@ def main() -> None:
     j.add_argument("--flags", default="", help="e.g. '-O3 -march=native'")
     lu_p = sub.add_parser("lu")
     lu_p.add_argument("--cells", default="8,10")
+    s_p = sub.add_parser("solvers")
+    s_p.add_argument("--cells", default="5,10")
+    s_p.add_argument("--solvers", default="mumps,schur-lu,schur-gamg,schur-gamg-node")
+    s_p.add_argument("--dt", type=float, default=5.0)
+    s_p.add_argument("--opt", action="append", default=[],
+                     help="an extra PETSc option KEY=VALUE of the Krylov solvers (repeatable)")
     a = p.parse_args()
     if a.what == "jacobian":
         jacobian([int(v) for v in a.q.split(",")], a.flags.split())
-    else:
+    elif a.what == "lu":
         lu([int(v) for v in a.cells.split(",")])
+    else:
+        solvers([int(v) for v in a.cells.split(",")], a.solvers.split(","), a.dt,
+                dict(o.split("=", 1) for o in a.opt))
 
 
 if __name__ == "__main__":
