@@ -172,6 +172,34 @@ def test_cross_section_model_on_the_gmsh_mesh():
             assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-30), (a["t"], key)
 
 
+def test_box_model_on_the_gmsh_mesh():
+    """The box (:class:`feseg.box.BoxModel`) on ``meshes/box.py``'s mesh, selected by
+    ``numerics.mesh = "gmsh"``: a light-near-base start with a random oblique interface (2 x 4 x
+    3 hexahedra, surface grading 0.5, quadrature 4 as in tests/test_box.py, t = 0..1) gives the
+    built-in mesh's steps, and h, v_avg, y_com,L, ke_plane and the k_x split to 1e-8 relative
+    (only the cell and dof ordering differ)."""
+    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                       "composition": [0.5, 0.5], "initial": "light-near-base",
+                       "interface_width": 2.0,
+                       "perturbation": {"amplitude": 0.5, "mode": 0, "seed": 3}},
+           "domain": {"kind": "box", "length": L, "width": L},
+           "rheology": {"pressure_min": 0.5},
+           "numerics": {"cells": 4, "cells_z": 3, "cells_x": 2, "t_end": 1.0,
+                        "surface_grading": 0.5, "quadrature_degree": 4},
+           "output": {"every": 0.5, "progress_every_s": 0.0, "profile_times": [],
+                      "xdmf_every": 1e9, "checkpoint_every": 1e9}}
+    ref = simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="gmsh_boxref_")
+    cfg["numerics"]["mesh"] = "gmsh"
+    res = simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="gmsh_box_")
+    assert res.stats.steps == ref.stats.steps and len(res.rows) == len(ref.rows) == 3
+    assert res.rows[-1]["ke_kx_nonzero"] > 0
+    for a, b in zip(ref.rows, res.rows, strict=True):
+        for key in ("h", "v_avg", "ycom_light", "ke_plane", "ke_kx0", "ke_kx_nonzero"):
+            assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-30), (a["t"], key)
+
+
 def test_scripts_write_msh_files_that_dolfinx_reads(tmp_path):
     """``meshes/section.py`` (periodic and --walls) and ``meshes/box.py`` write .msh files:
     read back by dolfinx.io.gmsh.read_from_msh with their groups and cell counts; the periodic
