@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,3 +52,27 @@ def test_check_run_flags_failure_and_missed_accuracy():
     assert wp.check_run(p, {"method": "m", "status": "ok", "ycom_err": 5e-3}) == []
     assert wp.check_run(p, {"method": "m", "status": "ok", "ycom_err": 2e-2})
     assert wp.check_run(p, {"method": "m", "status": "failed: SNES"})
+
+
+def test_box_resolution_reads_rates_ratios_and_crossing(tmp_path):
+    """benchmarks/box_resolution.py on a synthetic box diagnostics file: exponential energies
+    (ke_kx0 = e^{0.04 t}, ke_kx_nonzero = 1e-3 e^{-0.2 t}) give their e-folding rates and
+    ratios exactly, and y_com lines that meet at t = 300 give that crossing."""
+    from benchmarks import box_resolution as br
+
+    t = np.arange(0.0, 501.0, 10.0)
+    cols = {"t": t, "ke_kx0": np.exp(0.04 * t), "ke_kx_nonzero": 1e-3 * np.exp(-0.2 * t),
+            "ycom_light": 7.0 + 0.02 * t, "ycom_heavy": 19.0 - 0.02 * t}
+    run = tmp_path / "box"
+    run.mkdir()
+    with (run / "diagnostics.csv").open("w") as fh:
+        fh.write(",".join(cols) + "\n")
+        for i in range(t.size):
+            fh.write(",".join(repr(float(c[i])) for c in cols.values()) + "\n")
+    obs = br.observables(run, [100.0, 250.0])
+    assert obs["rate 50-150"] == pytest.approx(0.04, rel=1e-12)
+    assert obs["rate 100-250"] == pytest.approx(0.04, rel=1e-12)
+    assert obs["rate kx!=0 10-60"] == pytest.approx(-0.2, rel=1e-12)
+    assert obs["kx!=0/kx0 at 60"] == pytest.approx(1e-3 * np.exp(-0.24 * 60), rel=1e-12)
+    assert obs["ycom_light at 250"] == pytest.approx(12.0)
+    assert obs["crossing"] == pytest.approx(300.0, rel=1e-12)
