@@ -16,6 +16,10 @@
         the near-null space of the constant fields composed on it (so that GAMG aggregates
         nodes, not components), and up to 10 GMRES iterations on GAMG to 1e-2 for that block.
 
+    python -m benchmarks.box_cost picard [--cells 4] [--dt 5]
+        The same Newton solve preconditioned from the Picard operator (the mu(I) viscosity
+        frozen): by LU of it, and by the Schur block preconditioners built on it.
+
 JIT time is reported apart (the ``compile`` column).
 """
 
@@ -140,63 +144,143 @@ def node_split(W, pm, multiplier: bool) -> tuple[PETSc.IS, PETSc.IS]:
     return is0, p1
 
 
+NODE = {"fieldsplit_0_ksp_type": "gmres", "fieldsplit_0_ksp_max_it": 10,
+        "fieldsplit_0_ksp_rtol": 1e-2, "fieldsplit_0_pc_gamg_threshold": 0.02}
+
+
+def newton_system(n: int, dt: float, prefix: str) -> tuple:
+    """(model, bordered reduced Jacobian J, -F) of the first Newton iteration of a BDF1 step
+    of dt from the Bagnold start of the n x 1.2n x n box."""
+    m = BoxModel(_config(n, round(1.2 * n), n, 6), MPI.COMM_WORLD, prefix=prefix)
+    m.set_initial_state(m.cfg)
+    m.alpha[0].value, m.alpha[1].value = 1.0 / dt, -1.0 / dt
+    m.w_n.x.array[:] = m.w.x.array
+    prob = m.problem
+    prob.pm.bc_values(prob._bcs, prob._gr, prob._u)
+    Jm, x0 = prob._Jaug, prob._x
+    prob.pm.to_reduced(m.w, prob._xr)
+    x0.array[: prob.pm.n_local] = prob._xr.array_r
+    prob._jacobian(m.snes, x0, Jm, Jm)
+    rhs = Jm.createVecLeft()
+    prob._residual(m.snes, x0, rhs)
+    rhs.scale(-1.0)
+    return m, Jm, rhs
+
+
+def timed_solve(label: str, m, J, P, rhs, opts: dict, node: bool, ref=None):
+    """Solve J x = rhs with the Krylov options ``opts`` (preconditioned from P), the
+    fieldsplit by :func:`node_split` if ``node``; print set-up, solve, iterations, reason and
+    the error against ``ref``; return x."""
+    comm = m.comm
+    pre = f"bc_{abs(hash(label)) % 10**8}_"
+    o = PETSc.Options()
+    for k, v in opts.items():
+        o[pre + k] = v
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(pre)
+    ksp.setOperators(J, P)
+    ksp.setFromOptions()
+    if ksp.getPC().getType() == PETSc.PC.Type.FIELDSPLIT:
+        is0, is1 = (node_split if node else split_index_sets)(m.W, m.problem.pm, True)
+        ksp.getPC().setFieldSplitIS(("0", is0), ("1", is1))
+    sol = rhs.duplicate()
+    t0 = time.perf_counter()
+    ksp.setUp()
+    t1 = time.perf_counter()
+    ksp.solve(rhs, sol)
+    t2 = time.perf_counter()
+    err = 0.0
+    if ref is not None:
+        d = sol.copy()
+        d.axpy(-1.0, ref)
+        err = d.norm() / ref.norm()
+    if comm.rank == 0:
+        print(f"{J.getSize()[0]} unknowns, {comm.size} rank(s), {label}: set-up "
+              f"{t1 - t0:.2f} s, solve {t2 - t1:.3f} s, {ksp.getIterationNumber()} Krylov "
+              f"its, reason {ksp.getConvergedReason()}, error {err:.1e}", flush=True)
+    ksp.destroy()
+    return sol
+
+
 def solvers(cells: list[int], names: list[str], dt: float, extra_opts: dict) -> None:
     """Set-up and solve time of each linear solver on the same bordered reduced Jacobian and
     Newton right-hand side -F(x0), at the initial state; error against the first (LU)."""
     comm = MPI.COMM_WORLD
     for n in cells:
-        m = BoxModel(_config(n, round(1.2 * n), n, 6), comm, prefix=f"bc_s{n}_")
-        m.set_initial_state(m.cfg)
-        m.alpha[0].value, m.alpha[1].value = 1.0 / dt, -1.0 / dt  # BDF1
-        m.w_n.x.array[:] = m.w.x.array
-        prob = m.problem
-        prob.pm.bc_values(prob._bcs, prob._gr, prob._u)
-        Jm = prob._Jaug if prob._lam else prob._Jr
-        x0 = prob._x
-        prob.pm.to_reduced(m.w, prob._xr)
-        x0.array[: prob.pm.n_local] = prob._xr.array_r
-        prob._jacobian(m.snes, x0, Jm, Jm)
-        rhs = Jm.createVecLeft()
-        prob._residual(m.snes, x0, rhs)
-        rhs.scale(-1.0)
+        m, J, rhs = newton_system(n, dt, f"bc_s{n}_")
         ref = None
         for name in names:
-            pre = f"bc_s{n}_{name.replace('-', '')}_"
-            opts = PETSc.Options()
-            solver = name.removesuffix("-node")
-            extra = ({"fieldsplit_0_ksp_type": "gmres", "fieldsplit_0_ksp_max_it": 10,
-                      "fieldsplit_0_ksp_rtol": 1e-2, "fieldsplit_0_pc_gamg_threshold": 0.02}
-                     if name.endswith("-node") else {})
-            merged = {**ksp_options(solver, comm, saddle_point=True), **extra, **extra_opts}
-            for k, v in merged.items():
-                opts[pre + k] = v
-            ksp = PETSc.KSP().create(comm)
-            ksp.setOptionsPrefix(pre)
-            ksp.setOperators(Jm)
-            ksp.setFromOptions()
-            if ksp.getPC().getType() == PETSc.PC.Type.FIELDSPLIT:
-                split = node_split if name.endswith("-node") else split_index_sets
-                is0, is1 = split(m.W, prob.pm, True)
-                ksp.getPC().setFieldSplitIS(("0", is0), ("1", is1))
-            sol = rhs.duplicate()
-            t0 = time.perf_counter()
-            ksp.setUp()
-            t1 = time.perf_counter()
-            ksp.solve(rhs, sol)
-            t2 = time.perf_counter()
-            reason = ksp.getConvergedReason()
-            if ref is None:
-                ref, err = sol, 0.0
-            else:
-                d = sol.copy()
-                d.axpy(-1.0, ref)
-                err = d.norm() / ref.norm()
-            if comm.rank == 0:
-                print(f"{n} x {round(1.2 * n)} x {n} cells, {Jm.getSize()[0]} unknowns, "
-                      f"{comm.size} rank(s), {name}: set-up {t1 - t0:.2f} s, solve "
-                      f"{t2 - t1:.3f} s, {ksp.getIterationNumber()} Krylov its, reason "
-                      f"{reason}, error {err:.1e}", flush=True)
-            ksp.destroy()
+            node = name.endswith("-node")
+            opts = {**ksp_options(name.removesuffix("-node"), comm, saddle_point=True),
+                    **(NODE if node else {}), **extra_opts}
+            sol = timed_solve(f"{n} x {round(1.2 * n)} x {n} cells, {name}", m, J, J, rhs,
+                              opts, node, ref)
+            ref = sol if ref is None else ref
+
+
+def picard_matrix(m, state) -> PETSc.Mat:
+    """The Picard operator at ``state``, bordered and reduced like J: the derivative of the
+    residual with the mu(I) viscosity eta = mu(I) P / (gdot / 2) (and beta) frozen at the
+    state, tau = 2 eta_e D(du), everything else (inertia, buoyancy, transport) as in J."""
+    import dolfinx.fem.petsc as fp
+
+    from feseg import rheology
+    from feseg.forms import cauchy_stress
+    from feseg.mixture_flow import Tests
+
+    w_e = fem.Function(m.W)
+    w_e.x.array[:] = state
+    cl, ce = m.closures(m.w), m.closures(w_e)
+    k = m.physics.par
+    a = rheology.anisotropy(ce["I"], m.cfg["rheology.anisotropy"], k["a_constant"])
+    beta = a * k["tan"] / (1.0 - a * k["tan"])
+    tau = 2.0 * ce["mu"] * ce["P"] / ce["gdot"] * cl["D"]
+    clp = dict(cl, sigma=cauchy_stress(cl["p"], tau, beta, ufl.as_vector([0.0, 1.0, 0.0])))
+    n_, nm1 = ufl.split(m.w_n), ufl.split(m.w_nm1)
+    a0, a1, a2 = m.alpha
+    w_u, q, *rest = ufl.TestFunctions(m.W)
+    w_f = [rest[0][i] for i in range(m.N - 1)]
+    tests = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
+    u_t = a0 * cl["u"] + a1 * n_[0] + a2 * nm1[0]
+    f_t = [a0 * cl["f"][i] + a1 * n_[2][i] + a2 * nm1[2][i] for i in range(m.N - 1)]
+    F = m.physics.residual(clp, u_t, f_t, tests, m.dx, supg_rate=2.0 * a0 if m.stabilised
+                           else None, cell_size=ufl.CellDiameter(m.msh) / m.k)
+    t0 = time.perf_counter()
+    form = fem.form(ufl.derivative(F, m.w))
+    print(f"Picard form: compile {time.perf_counter() - t0:.1f} s", flush=True)
+    A = fp.create_matrix(form)
+    fp.assemble_matrix(A, form)
+    A.assemble()
+    prob = m.problem
+    Jr = prob.pm.reduce_matrix(A)
+    Jr.zeroRowsColumns(prob._bc_rows_global, diag=1.0)
+    newton, prob._Jr = prob._Jr, Jr
+    try:
+        P = PETSc.Mat().createAIJ(prob._Jaug.getSizes(), csr=prob._bordered_csr(), comm=m.comm)
+    finally:
+        prob._Jr = newton
+    P.assemble()
+    return P
+
+
+def picard(cells: list[int], dt: float) -> None:
+    """The Newton system preconditioned from the Picard operator P (:func:`picard_matrix`):
+    P by LU (how far P is from J), the Schur block preconditioner built on P with LU on its
+    [u, f] block, and with node-blocked GAMG on it (``schur-gamg-node``)."""
+    comm = MPI.COMM_WORLD
+    for n in cells:
+        m, J, rhs = newton_system(n, dt, f"bc_p{n}_")
+        P = picard_matrix(m, m.w.x.array)
+        ref = timed_solve(f"{n} cells, J by LU", m, J, J, rhs,
+                          ksp_options("mumps", comm, True), False)
+        krylov = {"ksp_type": "fgmres", "ksp_rtol": 1e-8, "ksp_atol": 1e-14,
+                  "ksp_max_it": 400, "ksp_gmres_restart": 200}
+        timed_solve(f"{n} cells, J from P by LU", m, J, P, rhs,
+                    {**ksp_options("mumps", comm, True), **krylov}, False, ref)
+        timed_solve(f"{n} cells, J from P by schur-lu", m, J, P, rhs,
+                    ksp_options("schur-lu", comm, True), False, ref)
+        timed_solve(f"{n} cells, J from P by schur-gamg-node", m, J, P, rhs,
+                    {**ksp_options("schur-gamg", comm, True), **NODE}, True, ref)
 
 
 def main() -> None:
@@ -214,8 +298,13 @@ def main() -> None:
     s_p.add_argument("--dt", type=float, default=5.0)
     s_p.add_argument("--opt", action="append", default=[],
                      help="an extra PETSc option KEY=VALUE of the Krylov solvers (repeatable)")
+    pic = sub.add_parser("picard")
+    pic.add_argument("--cells", default="4")
+    pic.add_argument("--dt", type=float, default=5.0)
     a = p.parse_args()
-    if a.what == "jacobian":
+    if a.what == "picard":
+        picard([int(v) for v in a.cells.split(",")], a.dt)
+    elif a.what == "jacobian":
         jacobian([int(v) for v in a.q.split(",")], a.flags.split())
     elif a.what == "lu":
         lu([int(v) for v in a.cells.split(",")])
