@@ -20,6 +20,11 @@
         The same Newton solve preconditioned from the Picard operator (the mu(I) viscosity
         frozen): by LU of it, and by the Schur block preconditioners built on it.
 
+    python -m benchmarks.box_cost seed [--meshes 10x12x10,13x16x13,16x12x16,20x12x20]
+        The k_x = 0 seed of the random oblique interface, amp_heavy_1 of the discrete initial
+        state, on NXxNYxNZ cells (docs/box-3d.md, section 4: the shortest waves alias on
+        2 d cells).
+
 JIT time is reported apart (the ``compile`` column).
 """
 
@@ -283,6 +288,17 @@ def picard(cells: list[int], dt: float) -> None:
                     {**ksp_options("schur-gamg", comm, True), **NODE}, True, ref)
 
 
+def seed(meshes: list[str]) -> None:
+    """amp_heavy_1 (the z-mode 1 of the heavy species, k_x = 0) at t = 0 on each mesh."""
+    for spec in meshes:
+        nx, ny, nz = (int(v) for v in spec.lower().split("x"))
+        m = BoxModel(_config(nx, ny, nz, 6), MPI.COMM_WORLD, prefix=f"bc_seed{nx}_{ny}_{nz}_")
+        m.set_initial_state(m.cfg)
+        amp = m.scalars(m.w.x.array.copy())["amp_heavy_1"]
+        if m.comm.rank == 0:
+            print(f"{spec} cells: amp_heavy_1 at t = 0 {amp:.4e}", flush=True)
+
+
 def main() -> None:
     """Command line (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -301,8 +317,12 @@ def main() -> None:
     pic = sub.add_parser("picard")
     pic.add_argument("--cells", default="4")
     pic.add_argument("--dt", type=float, default=5.0)
+    sd = sub.add_parser("seed")
+    sd.add_argument("--meshes", default="10x12x10,13x16x13,16x12x16,20x12x20")
     a = p.parse_args()
-    if a.what == "picard":
+    if a.what == "seed":
+        seed(a.meshes.split(","))
+    elif a.what == "picard":
         picard([int(v) for v in a.cells.split(",")], a.dt)
     elif a.what == "jacobian":
         jacobian([int(v) for v in a.q.split(",")], a.flags.split())
