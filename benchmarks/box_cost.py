@@ -31,6 +31,7 @@ JIT time is reported apart (the ``compile`` column).
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 import tomllib
 
@@ -149,6 +150,7 @@ def node_split(W, pm, multiplier: bool) -> tuple[PETSc.IS, PETSc.IS]:
     return is0, p1
 
 
+_SOLVES = itertools.count()
 NODE = {"fieldsplit_0_ksp_type": "gmres", "fieldsplit_0_ksp_max_it": 10,
         "fieldsplit_0_ksp_rtol": 1e-2, "fieldsplit_0_pc_gamg_threshold": 0.02}
 
@@ -177,7 +179,7 @@ def timed_solve(label: str, m, J, P, rhs, opts: dict, node: bool, ref=None):
     fieldsplit by :func:`node_split` if ``node``; print set-up, solve, iterations, reason and
     the error against ``ref``; return x."""
     comm = m.comm
-    pre = f"bc_{abs(hash(label)) % 10**8}_"
+    pre = f"bc_solve{next(_SOLVES)}_"  # deterministic: the same on every rank
     o = PETSc.Options()
     for k, v in opts.items():
         o[pre + k] = v
