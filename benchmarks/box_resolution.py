@@ -31,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.box_vs_section import crossing, rate
 from feseg.output import read_csv
+from feseg.timeseries import crossing
+from feseg.timeseries import e_folding_rate as rate
 
 WINDOWS = ((50.0, 150.0), (100.0, 250.0))
 

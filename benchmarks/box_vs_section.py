@@ -5,8 +5,9 @@
 Reads the two runs' diagnostics.csv and prints, at the box's output times, y_com of each
 species in both, the box's in-plane energy split (ke_kx0, ke_kx_nonzero) and the section's
 ke_plane; the e-folding rates of ke_kx0 and ke_kx_nonzero over the windows where they grow or
-decay steadily; and the crossing times (y_com,light = y_com,heavy, linear interpolation). With
-``--png`` it draws the energies (semilog) and y_com(t) of both. The runs of the doc:
+decay steadily; and the crossing times (y_com,light = y_com,heavy, linear interpolation; inf
+if none; :mod:`feseg.timeseries`). With ``--png`` it draws the energies (semilog) and y_com(t)
+of both. The runs of the doc:
 
     mpiexec -n 2 feseg run demos/configs/box_binary_r2_25deg_light_near_base.toml --out BOX_DIR
     feseg run demos/configs/section_binary_r2_25deg_light_near_base.toml --out SECTION_DIR \\
@@ -24,22 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from feseg.output import read_csv
-
-
-def crossing(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """First t where a - b changes sign from negative to >= 0 (linear interpolation)."""
-    d = a - b
-    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
-    if idx.size == 0:
-        return float("nan")
-    i = idx[0]
-    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
-
-
-def rate(t: np.ndarray, e: np.ndarray, t0: float, t1: float) -> float:
-    """Least-squares slope of ln e over t0 <= t <= t1 (the energy's e-folding rate, 2 sigma)."""
-    m = (t >= t0) & (t <= t1) & (e > 0)
-    return float(np.polyfit(t[m], np.log(e[m]), 1)[0]) if m.sum() >= 2 else float("nan")
+from feseg.timeseries import crossing
+from feseg.timeseries import e_folding_rate as rate
 
 
 def main() -> None:

@@ -32,21 +32,12 @@ import numpy as np
 
 from feseg.params import load_config
 from feseg.run import simulate
+from feseg.timeseries import crossing
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "demos" / "configs" / "section_binary_r2_25deg_light_near_base.toml"
 AMPLITUDES = [0.01, 0.03, 0.1, 0.3, 1.0]
 SEEDS = [1, 2, 3, 4]
-
-
-def crossing(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """First t where a - b turns from negative to non-negative (linear interpolation)."""
-    d = a - b
-    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
-    if idx.size == 0:
-        return math.inf
-    i = idx[0]
-    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
 
 
 def first_above(t: np.ndarray, v: np.ndarray, level: float) -> float:

@@ -298,6 +298,60 @@ def run_case(key: str, config: str | Path, root: Path, t_paper: float, *, title:
     return case
 
 
+def say(*args) -> None:
+    """print on rank 0 of COMM_WORLD (flushed): the demos' progress lines."""
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0:
+        print(*args, flush=True)
+
+
+def completed(outdir: Path, cfg: Config) -> bool:
+    """True if ``outdir`` holds a completed run of exactly ``cfg`` (a demo may then reuse it;
+    ``--fresh`` on the command line reruns everything)."""
+    summary, stored = outdir / "run_summary.json", outdir / "config.toml"
+    if "--fresh" in sys.argv or not (summary.exists() and stored.exists()):
+        return False
+    done = json.loads(summary.read_text())
+    same = load_config(stored).sections == cfg.sections
+    return same and done.get("t", -1) >= cfg["numerics.t_end"] - 1e-9
+
+
+def run_resolved(config: str, key: str, root: Path, t_end: float, checks: Checks,
+                 extra: list[str] = (), *, reuse: bool = False,
+                 note: str = "a numerical failure keeps its outputs") -> tuple[dict | None, float]:
+    """A run of ``config`` (in demos/configs) to ``t_end`` in ``root/key``, on COMM_WORLD with
+    progress, ``extra`` as ``--set`` overrides; a numerical failure is reported and recorded
+    as the failed check "reaches t_end" (its outputs are kept). With ``reuse`` a completed run
+    of the same config is read back instead (:func:`completed`). Returns the diagnostics
+    columns (rank 0; None elsewhere) and the wall time (nan when reused)."""
+    from mpi4py import MPI
+
+    from feseg.output import read_csv
+    from feseg.run import SimulationError
+
+    rank0 = MPI.COMM_WORLD.rank == 0
+    cfg = load_config(CONFIGS / config, [f"numerics.t_end={t_end}",
+                                         "output.progress_every_s=30", *extra])
+    if reuse and completed(root / key, cfg):
+        say(f"{key}: reusing the completed run in {root / key} (--fresh reruns it)")
+        return (read_csv(root / key / "diagnostics.csv") if rank0 else None), math.nan
+    tic = time.perf_counter()
+    try:
+        res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
+        say(f"{key}: t = {res.t:g} in {time.perf_counter() - tic:.0f} s ({res.stats.steps} "
+            f"steps, {res.stats.newton_its} Newton iterations, on {MPI.COMM_WORLD.size} "
+            "rank(s))")
+    except SimulationError as e:  # recorded as a failed check below; its outputs are kept
+        say(f"{key}: numerical failure: {e}")
+    wall = time.perf_counter() - tic
+    cols = read_csv(root / key / "diagnostics.csv") if rank0 else None
+    if rank0:
+        checks.check(f"{key}: reaches t_end = {t_end:g}", float(cols["t"][-1]), t_end - 1e-6,
+                     math.inf, note)
+    return cols, wall
+
+
 def exact_steady_ycom(cfg: Config, n: int = 20001) -> dict[str, float]:
     """y_com of every species in the exact zero-flux steady state (uniform phi(I_theta)).
 
@@ -317,17 +371,6 @@ def exact_steady_ycom(cfg: Config, n: int = 20001) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------- figures
-def crossing(t, a, b) -> float:
-    """First time a - b changes sign from negative to positive (linear interpolation); inf if
-    it never does."""
-    d = np.asarray(a) - np.asarray(b)
-    idx = np.flatnonzero((d[:-1] < 0) & (d[1:] >= 0))
-    if idx.size == 0:
-        return math.inf
-    i = idx[0]
-    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
-
-
 def pyplot():
     import matplotlib
 

@@ -38,17 +38,15 @@
 
 # +
 import math
-import time
 
 from mpi4py import MPI
 
 import casetools as ct
 import numpy as np
 
-from feseg.output import read_csv
-from feseg.params import load_config
 from feseg.plotting import plot_run
-from feseg.run import SimulationError, simulate
+from feseg.timeseries import crossing
+from feseg.timeseries import e_folding_rate as rate
 
 comm = MPI.COMM_WORLD
 ct.parallel_safe(comm)
@@ -67,34 +65,11 @@ SECTION = ["domain.width=20.0", "mixture.initial_velocity=bagnold",
            "numerics.jacobian_lag=10", "numerics.snes_rtol=1e-6"]
 
 
-def say(*a):
-    if ROOT0:
-        print(*a, flush=True)
-
-
 def run(config: str, key: str, extra: list[str]) -> tuple[dict | None, float]:
-    """A run of ``config`` to T_END in root/key; its diagnostics columns (rank 0) and wall time."""
-    cfg = load_config(ct.CONFIGS / config, [f"numerics.t_end={T_END}",
-                                            "output.progress_every_s=30", *extra])
-    tic = time.perf_counter()
-    try:
-        res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
-        say(f"{key}: t = {res.t:g} in {time.perf_counter() - tic:.0f} s ({res.stats.steps} "
-            f"steps, {res.stats.newton_its} Newton iterations, on {comm.size} rank(s))")
-    except SimulationError as e:  # recorded as a failed check below; its outputs are kept
-        say(f"{key}: numerical failure: {e}")
-    wall = time.perf_counter() - tic
-    cols = read_csv(root / key / "diagnostics.csv") if ROOT0 else None
-    if ROOT0:
-        checks.check(f"{key}: reaches t_end = {T_END:g}", float(cols["t"][-1]), T_END - 1e-6,
-                     math.inf, "a numerical failure keeps its outputs")
-    return cols, wall
+    """A run of ``config`` to T_END in root/key: its diagnostics columns (rank 0), wall time."""
+    return ct.run_resolved(config, key, root, T_END, checks, extra)
 
 
-def rate(t, e, t0, t1) -> float:
-    """Least-squares slope of ln e over [t0, t1]: the energy's e-folding rate (2 sigma)."""
-    m = (t >= t0) & (t <= t1) & (e > 0)
-    return float(np.polyfit(t[m], np.log(e[m]), 1)[0])
 # -
 
 # ## The runs
@@ -140,7 +115,7 @@ if ROOT0:
                  abs(box["ycom_light"][k] - sec["ycom_light"][j]), 0.0, 0.05)
     drift = max(np.ptp(box[f"mean_f_{n}"]) for n in ("light", "heavy"))
     checks.check("box: largest drift of a species' mean", drift, 0.0, 1e-9, "conservation")
-    t_cross = ct.crossing(t, box["ycom_light"], box["ycom_heavy"])
+    t_cross = crossing(t, box["ycom_light"], box["ycom_heavy"])
     checks.check("box: overturns (y_com light passes heavy) by t = 500", t_cross, 0.0, 500.0,
                  full=True)
     checks.compare("box: crossing time against the DEM window", t_cross, *DEM_WINDOW,

@@ -50,19 +50,17 @@
 
 # +
 import math
-import sys
-import time
 
 from mpi4py import MPI
 
 import casetools as ct
 import numpy as np
 
-from feseg.output import read_csv, read_profiles
+from feseg.output import read_profiles
 from feseg.params import load_config
 from feseg.plotting import plot_run
-from feseg.run import SimulationError, simulate
 from feseg.stability_scan import scan
+from feseg.timeseries import crossing
 
 comm = MPI.COMM_WORLD
 ct.parallel_safe(comm)
@@ -77,45 +75,11 @@ T_2D = 600.0 if ct.FAST else 1000.0  # the 2 d cells of CI overturn later (cross
 DEM_WINDOW = (250.0, 500.0)
 
 
-def say(*a):
-    if ROOT0:
-        print(*a, flush=True)
-
-
-def finished(outdir, cfg):
-    """True if ``outdir`` holds a completed run of exactly ``cfg`` (then it is reused:
-    ``--fresh`` reruns everything)."""
-    import json
-
-    summary, stored = outdir / "run_summary.json", outdir / "config.toml"
-    if "--fresh" in sys.argv or not (summary.exists() and stored.exists()):
-        return False
-    done = json.loads(summary.read_text())
-    same = load_config(stored).sections == cfg.sections
-    return same and done.get("t", -1) >= cfg["numerics.t_end"] - 1e-9
-
-
 def run(config, key, t_end, extra=()):
     """A run of ``config`` to t_end in root/key (reused if already complete); its diagnostics
     columns and wall time."""
-    cfg = load_config(ct.CONFIGS / config, [f"numerics.t_end={t_end}",
-                                            "output.progress_every_s=30", *extra])
-    if finished(root / key, cfg):
-        say(f"{key}: reusing the completed run in {root / key} (--fresh reruns it)")
-        return (read_csv(root / key / "diagnostics.csv") if ROOT0 else None), math.nan
-    tic = time.perf_counter()
-    try:
-        res = simulate(cfg, root / key, progress=True, prefix=f"demo_{key}_")
-        say(f"{key}: t = {res.t:g} in {time.perf_counter() - tic:.0f} s ({res.stats.steps} "
-            f"steps, {res.stats.newton_its} Newton iterations, on {comm.size} rank(s))")
-    except SimulationError as e:  # recorded as a failed check below; its outputs are kept
-        say(f"{key}: numerical failure: {e}")
-    wall = time.perf_counter() - tic
-    cols = read_csv(root / key / "diagnostics.csv") if ROOT0 else None
-    if ROOT0:
-        checks.check(f"{key}: reaches t_end = {t_end:g}", float(cols["t"][-1]), t_end - 1e-6,
-                     math.inf, "a numerical failure keeps its outputs (docs/instability-2d.md)")
-    return cols, wall
+    return ct.run_resolved(config, key, root, t_end, checks, extra, reuse=True,
+                           note="a numerical failure keeps its outputs (docs/instability-2d.md)")
 
 
 # -
@@ -160,9 +124,9 @@ sec, wall_2d = run("section_binary_r2_25deg_light_near_base.toml", "binary_secti
 if ROOT0:
     plot_run(root / "binary_section", dpi=ct.DPI)
     t1, t2 = col["t"], sec["t"]
-    cross_1d = ct.crossing(t1, col["ycom_light"], col["ycom_heavy"])
-    cross_2d = ct.crossing(t2, sec["ycom_light"], sec["ycom_heavy"])
-    say(f"y_com cross: 2D t = {cross_2d:.1f}, 1D t = {cross_1d:.1f}")
+    cross_1d = crossing(t1, col["ycom_light"], col["ycom_heavy"])
+    cross_2d = crossing(t2, sec["ycom_light"], sec["ycom_heavy"])
+    ct.say(f"y_com cross: 2D t = {cross_2d:.1f}, 1D t = {cross_1d:.1f}")
     checks.check("binary: 1D crossing time", cross_1d, 2000, 2900, "paper: 1D ~ 2400")
     checks.check("binary: 2D crossing time inside the DEM window", cross_2d, *DEM_WINDOW,
                  "paper section 7: DEM overturns between t ~ 250 and 500", full=True)
@@ -181,7 +145,7 @@ if ROOT0:
     win = (t2 >= 100.0) & (t2 <= 200.0)
     rate = np.polyfit(t2[win], np.log(sec["amp_light_1"][win]), 1)[0]
     theory = float(np.mean(np.interp(t2[win], base_times, sigma20)))
-    say(f"mode-1 growth t = 100-200: {rate:.4f} (linear theory along the base: {theory:.4f})")
+    ct.say(f"mode-1 growth t = 100-200: {rate:.4f} (linear theory along the base: {theory:.4f})")
     checks.check("binary: measured mode-1 growth / linear theory, t = 100-200", rate / theory,
                  0.8, 1.2, "the random start is not a pure eigenmode (see "
                  "benchmarks/growth_vs_theory.py for the controlled comparison)", full=True)
@@ -231,9 +195,9 @@ if ROOT0:
     d3 = root / "ternary_section"
     third = 1.0 / 3.0  # each species' mean fraction
     t_med, t_light = surface_arrival(d3, "medium", third), surface_arrival(d3, "light", third)
-    say(f"ternary 2D: medium at the surface by t = {t_med:g}, light by t = {t_light:g}")
+    ct.say(f"ternary 2D: medium at the surface by t = {t_med:g}, light by t = {t_light:g}")
     layer = pure_layer(d3, "light")
-    say("ternary 2D: pure-light top layer (f > 0.9) " +
+    ct.say("ternary 2D: pure-light top layer (f > 0.9) " +
         ", ".join(f"t = {t:g}: {th:.2f} d" for t, th in layer))
     checks.compare("ternary: light reaches the surface (2D) against the DEM", t_light, 200.0,
                    350.0, "paper: light at the surface by t ~ 250-300", full=True)
@@ -244,9 +208,9 @@ if ROOT0:
     th = dict(layer)
     checks.check("ternary: pure-light layer grows from t = 300 to 500", th.get(500.0, 0.0)
                  - th.get(300.0, 0.0), 0.0, math.inf, "paper: grows until t ~ 500", full=True)
-    c3 = ct.crossing(col3["t"], col3["ycom_light"], col3["ycom_heavy"])
-    c3_2d = ct.crossing(sec3["t"], sec3["ycom_light"], sec3["ycom_heavy"])
-    say(f"ternary light/heavy y_com cross: 2D t = {c3_2d:.1f}, 1D t = {c3:.1f}")
+    c3 = crossing(col3["t"], col3["ycom_light"], col3["ycom_heavy"])
+    c3_2d = crossing(sec3["t"], sec3["ycom_light"], sec3["ycom_heavy"])
+    ct.say(f"ternary light/heavy y_com cross: 2D t = {c3_2d:.1f}, 1D t = {c3:.1f}")
     checks.check("ternary: 2D light/heavy crossing / 1D", c3_2d / c3, 0.0, 0.3,
                  "quick segregation in 2D")
 # -

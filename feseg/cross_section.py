@@ -142,7 +142,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.F = self._residual()
         if source is not None:
             self.F += source(self, ufl.TestFunctions(self.W))
-        self.bcs = self._boundary_conditions(top)
+        self.bcs = self._boundary_conditions(top, walls)
         self._build_solver(nu)
         self._build_diagnostics()
 
@@ -230,9 +230,11 @@ class CrossSectionModel(SteppedModelMixin):
         prev = st[1] if len(st) > 1 else None
         self.ev.update(st[0].x, prev.x if prev else None, st[0].t - prev.t if prev else None)
 
-    def _boundary_conditions(self, top: np.ndarray) -> list[fem.DirichletBC]:
-        """No slip at the base, u_y = 0 on the lid (u = 0 for a no-slip lid); on side walls
-        u_z = 0 (free-slip and friction walls) or u = 0 (no-slip walls)."""
+    def _boundary_conditions(self, top: np.ndarray,
+                             walls: np.ndarray) -> list[fem.DirichletBC]:
+        """No slip at the base, u_y = 0 on the lid facets ``top`` (u = 0 for a no-slip lid); on
+        the side-wall facets ``walls`` (none with periodic sides) u_z = 0 (free-slip and
+        friction walls) or u = 0 (no-slip walls)."""
         fdim = self.msh.topology.dim - 1
         base = mesh.locate_entities_boundary(self.msh, fdim,
                                              lambda x: np.isclose(x[self.iy], 0.0))
@@ -253,15 +255,11 @@ class CrossSectionModel(SteppedModelMixin):
         else:
             bcs.append(component(1, top))
         sides = self.cfg["domain.sides"]
-        if sides != "periodic":
-            walls = mesh.locate_entities_boundary(
-                self.msh, fdim,
-                lambda x: np.isclose(x[self.iz], 0.0) | np.isclose(x[self.iz], self.width))
-            if sides == "no-slip":
-                bcs.append(fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological(
-                    (Vu, V0), fdim, walls), Vu))
-            else:  # free-slip and friction walls: no penetration
-                bcs.append(component(2, walls))
+        if sides == "no-slip":
+            bcs.append(fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological(
+                (Vu, V0), fdim, walls), Vu))
+        elif sides != "periodic":  # free-slip and friction walls: no penetration
+            bcs.append(component(2, walls))
         return bcs
 
     def _build_solver(self, nu: dict) -> None:

@@ -23,22 +23,28 @@ As a script it writes a .msh file (needs only gmsh and NumPy)::
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
+from pathlib import Path
 
 import numpy as np
 
+
+def _sibling(name: str):
+    """The builder script ``meshes/<name>.py`` next to this one, loaded by its path (this file
+    runs as a script and is loaded by path by :func:`feseg.gmsh_mesh.builders`)."""
+    spec = importlib.util.spec_from_file_location(f"_feseg_meshes_{name}",
+                                                  Path(__file__).with_name(f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# the surface grading map, the periodic translation and the node mover of the section
+section = _sibling("section")
+surface_map, GRADING_MAX = section.surface_map, section.GRADING_MAX
+
 PHYSICAL_GROUPS = {"base": 1, "top": 2, "z_lo": 3, "z_hi": 4, "x_lo": 5, "x_hi": 6, "box": 10}
-GRADING_MAX = 0.9
-
-
-def surface_map(xi: np.ndarray, grading: float) -> np.ndarray:
-    """(1 - g) xi + g (1 - (1 - xi)^2), written xi + g xi (1 - xi) so that 0 and 1 are fixed
-    exactly (as ``section.surface_map``)."""
-    return xi + grading * xi * (1.0 - xi)
-
-
-def _translation(dx: float, dy: float, dz: float) -> list[float]:
-    return [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, dy, 0.0, 0.0, 1.0, dz, 0.0, 0.0, 0.0, 1.0]
 
 
 def build_box(nx: int, ny: int, nz: int, length: float, h: float, width: float,
@@ -93,14 +99,16 @@ def build_box(nx: int, ny: int, nz: int, length: float, h: float, width: float,
         # after meshing: gmsh then records the node pairs of the (matching) structured faces;
         # before, the transfinite constraint of a slave face overrides the copy of its master
         # and only the edge and corner nodes are paired
-        mesh.setPeriodic(2, [faces["x_hi"]], [faces["x_lo"]], _translation(length, 0.0, 0.0))
-        mesh.setPeriodic(2, [faces["z_hi"]], [faces["z_lo"]], _translation(0.0, 0.0, width))
+        mesh.setPeriodic(2, [faces["x_hi"]], [faces["x_lo"]],
+                         section.translation(length, 0.0, 0.0))
+        mesh.setPeriodic(2, [faces["z_hi"]], [faces["z_lo"]],
+                         section.translation(0.0, 0.0, width))
     if grading > 0:
-        tags, xyz, _ = mesh.getNodes()
-        xyz = xyz.reshape(-1, 3)
-        y = h * surface_map(xyz[:, 1] / h, grading)
-        for tag, p, yi in zip(tags, xyz, y, strict=True):
-            mesh.setNode(int(tag), [p[0], yi, p[2]], [])
+        def graded(x: np.ndarray) -> np.ndarray:
+            x[:, 1] = h * surface_map(x[:, 1] / h, grading)
+            return x
+
+        section.map_nodes(graded)
     return dict(PHYSICAL_GROUPS)
 
 
