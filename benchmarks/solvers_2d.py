@@ -105,7 +105,8 @@ def prepare(cells: str, t0: float) -> Path:
     # feseg checkpoints after the first step at or past a multiple of checkpoint_every, if it
     # ends before t_end: run on for 20 past t0 (steps are ~3-15 there)
     args = ["run", CONFIG, "--out", str(base), *mesh_sets(cells), *QUIET,
-            "--set", f"numerics.t_end={t0 + 20.0}", "--set", f"output.checkpoint_every={t0}"]
+            "--set", f"numerics.t_end={t0 + 20.0}", "--set", f"output.checkpoint_every={t0}",
+            "--set", "output.checkpoint_wall_s=0"]
     print(f"[solvers_2d] preparing {base} ...", flush=True)
     _, proc = feseg(args, ranks=2)
     if proc.returncode:

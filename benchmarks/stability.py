@@ -141,7 +141,8 @@ def study_fixed_dt(cells: int = 50) -> list[dict]:
             if t0 > 0:  # checkpoint of the adaptive BDF2 run at the first step t >= t0
                 n_steps = int(np.argmax(t_ad >= t0)) + 1
                 d0 = Path(tmp) / f"ck{t0:g}"
-                recorded_run({**base, "output.checkpoint_every": t0}, scalars=False,
+                recorded_run({**base, "output.checkpoint_every": t0,
+                              "output.checkpoint_wall_s": 0.0}, scalars=False,
                              outdir=d0, stop_after_steps=n_steps, prefix=f"ck{t0:g}_")
                 ck = d0 / "checkpoint.h5"
             for integ in ("bdf1", "bdf2"):

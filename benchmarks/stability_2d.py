@@ -317,7 +317,7 @@ def study_dt(t0: float, t1: float, dts: list[float], work: Path,
         raise ValueError("the fixed-dt window needs t0 < t1 < 2 t0 (one checkpoint, at t0)")
     work.mkdir(parents=True, exist_ok=True)
     over = {"numerics.t_end": t1, "output.every": 5.0, "output.checkpoint_every": t0,
-            **(extra or {})}
+            "output.checkpoint_wall_s": 0.0, **(extra or {})}
     ref_dir = work / "adaptive"
     ref = recorded_section_run(over, prefix="s2d_dt_ad_", outdir=ref_dir)
     out = []

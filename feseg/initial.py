@@ -177,7 +177,11 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
       modes (n half-wavelengths; a box of width W/2 with walls then holds the periodic mode-1
       state of width W);
     * n = 0: a seeded random sum of the modes m = 1..W/2 (wavelengths down to 2 d) with normal
-      amplitudes and uniform phases, scaled so that max |eta| = A.
+      amplitudes and uniform phases, scaled so that max |eta| = A. ``min_wavelength``
+      (lambda_min, default 2 d) then drops the modes shorter than lambda_min, so that a mesh
+      with >= 4 cells per lambda_min holds the seed it is given (a 2 d mode on 2 d cells
+      aliases onto the long modes): the modes kept have the amplitudes and phases of the full
+      draw (max |eta| <= A), so every mesh that resolves lambda_min starts from the same eta.
     A = 0 gives the z-invariant state.
     """
     p = cfg["mixture.perturbation"]
@@ -194,6 +198,8 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     k = (math.pi if walls else 2 * math.pi) * m[:, None] / W
     eta = lambda s: (amp[:, None] * np.cos(k * s + (0.0 if walls else phase[:, None])))
     scale = np.abs(eta(np.linspace(0.0, W, 4001)).sum(axis=0)).max()
+    wavelength = (2.0 if walls else 1.0) * W / m  # the wall modes: n half-wavelengths in W
+    amp[wavelength < p["min_wavelength"] - 1e-9] = 0.0  # after the scale: the rest keep theirs
     return A * eta(z - p["shift"]).sum(axis=0) / scale
 
 
@@ -205,7 +211,9 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
     0 <= m <= max(2, L/2), |n| <= max(2, W/2) (wavelengths down to 2 d in each direction;
     (0, 0) and the duplicates (0, n < 0) left out), with normal amplitudes and uniform
     phases, scaled so that max |eta| = A: it holds downslope (m > 0) as well as cross-slope
-    (m = 0) modes.
+    (m = 0) modes. ``min_wavelength`` lambda_min then drops every mode with L/m < lambda_min
+    (m > 0) or W/|n| < lambda_min (n != 0); the rest keep the amplitudes of the full draw, as in
+    :func:`interface_displacement`.
     """
     p = cfg["mixture.perturbation"]
     A, n = p["amplitude"], p["mode"]
@@ -218,6 +226,9 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
     kx, kz = 2 * math.pi * mx[keep] / L, 2 * math.pi * mz[keep] / W
     rng = np.random.default_rng(p["seed"])
     amp, phase = rng.standard_normal(kx.size), rng.uniform(0, 2 * math.pi, kx.size)
+    lam, m_k, n_k = p["min_wavelength"] - 1e-9, mx[keep], np.abs(mz[keep])
+    short = ((m_k > 0) & (L / np.maximum(m_k, 1) < lam)) | ((n_k > 0) & (W / np.maximum(n_k, 1)
+                                                                        < lam))
 
     def eta(xs: np.ndarray, zs: np.ndarray) -> np.ndarray:
         """The mode sum at the points, a chunk of modes at a time (memory O(points))."""
@@ -232,6 +243,7 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
     nx, nz = max(201, 10 * int(mx.max()) + 1), max(201, 10 * int(mz.max()) + 1)
     gx, gz = np.meshgrid(np.linspace(0, L, nx), np.linspace(0, W, nz), indexing="ij")
     scale = np.abs(eta(gx.ravel(), gz.ravel())).max()
+    amp[short] = 0.0  # after the scale: the modes kept have the amplitudes of the full draw
     x = np.asarray(x, dtype=float)
     return A * eta(x.ravel(), np.asarray(z, dtype=float).ravel() - p["shift"]).reshape(
         x.shape) / scale

@@ -42,7 +42,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "initial": "mixed",
         "interface_width": 0.5,
         "initial_velocity": "rest",
-        "perturbation": {"amplitude": 0.0, "mode": 1, "shift": 0.0, "seed": 0},
+        "perturbation": {"amplitude": 0.0, "mode": 1, "shift": 0.0, "seed": 0,
+                         "min_wavelength": 2.0},
     },
     "segregation": {"c": 3.0, "b": 0.041, "pressure_floor": "auto"},
     "rheology": {
@@ -93,6 +94,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "profile_average": True,
         "xdmf_every": 100.0,
         "checkpoint_every": 500.0,
+        "checkpoint_wall_s": 30.0,
         "progress_every_s": 2.0,
     },
     # the hybrid run (feseg.handoff): the cross-section until the overturning is over, then the
@@ -461,6 +463,7 @@ def _validate_output(merged: dict) -> None:
     _num(merged, "output.every", 0.0, open_lo=True)
     _num(merged, "output.xdmf_every", 0.0, open_lo=True)
     _num(merged, "output.checkpoint_every", 0.0, open_lo=True)
+    _num(merged, "output.checkpoint_wall_s", 0.0, 1e7)
     _num(merged, "output.progress_every_s", 0.0)
     for key in ("every", "xdmf_every"):
         if nu["t_end"] / out[key] > 1e6:
@@ -533,6 +536,12 @@ def _validate_domain(merged: dict) -> None:
                           f"must be an integer in [0, 1000]; 0 = seeded random (got {mode!r})")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("mixture.perturbation.seed", f"must be an integer >= 0 (got {seed!r})")
+    lam, W = pert["min_wavelength"], dom["width"]
+    if (isinstance(lam, bool) or not isinstance(lam, (int, float)) or not math.isfinite(lam)
+            or lam < 2.0 or (mode == 0 and amp > 0 and lam > W)):
+        raise ConfigError("mixture.perturbation.min_wavelength",
+                          f"must be a number in [2, domain.width = {W:g}] d (got {lam!r})")
+    pert["min_wavelength"] = float(lam)
     shift = pert["shift"]
     if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):
         raise ConfigError("mixture.perturbation.shift", f"must be a number in d (got {shift!r})")

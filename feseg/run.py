@@ -9,9 +9,10 @@ it with the shared :class:`feseg.stepper.Stepper` from ``numerics.t_start`` to `
   written so far stays on disk;
 * outputs fall at exact times, on the integrator's interpolating polynomial
   (:mod:`feseg.recorder`);
-* a checkpoint is written every ``output.checkpoint_every``, and on Ctrl-C (SIGINT) or SIGTERM:
-  the run then stops after the current step with :class:`Interrupted`, and ``--resume`` goes on
-  from there.
+* a checkpoint is written every ``output.checkpoint_every`` (one that falls less than
+  ``output.checkpoint_wall_s`` wall seconds after the last is skipped: a run of a few seconds
+  does not write a dozen), and on Ctrl-C (SIGINT) or SIGTERM: the run then stops after the
+  current step with :class:`Interrupted`, and ``--resume`` goes on from there.
 """
 
 from __future__ import annotations
@@ -200,8 +201,15 @@ def simulate(
     prog = _Progress(comm, cfg["output.progress_every_s"] if progress else 0.0, t_start,
                      nu["t_end"])
 
-    def write_checkpoint(dt_next: float) -> None:
-        """Flush the buffered outputs, then write the checkpoint (timed as output)."""
+    last_ck = [time.perf_counter()]  # the wall time of the last checkpoint (the start first)
+
+    def write_checkpoint(dt_next: float, scheduled: bool = False) -> None:
+        """Flush the buffered outputs, then write the checkpoint (timed as output). A
+        ``scheduled`` one (past a multiple of output.checkpoint_every) is skipped while fewer
+        than output.checkpoint_wall_s wall seconds have passed since the last one."""
+        if scheduled and not _wall_due(comm, last_ck[0], cfg["output.checkpoint_wall_s"]):
+            return
+        last_ck[0] = time.perf_counter()
         rec.flush()
         tt = time.perf_counter()
         try:
@@ -270,13 +278,20 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         dt = stepper.dt_after_acceptance(a, dt, q)
         prog(t, dt, a.its, stats)
         if write_checkpoint is not None and t >= next_ck - 1e-9 and t < t_end - 1e-9:
-            write_checkpoint(dt)
+            write_checkpoint(dt, scheduled=True)
             next_ck = (math.floor(t / ce + 1e-9) + 1) * ce
         if stop.requested():
             _interrupt(write_checkpoint, t, dt, comm)
         if stop_after_steps is not None and stats.steps >= stop_after_steps:
             break
     return dt
+
+
+def _wall_due(comm: MPI.Comm, last: float, wall_s: float) -> bool:
+    """now - last >= wall_s on rank 0's clock, the same answer on every rank (a checkpoint is
+    collective)."""
+    due = time.perf_counter() - last >= wall_s
+    return due if comm.size == 1 else comm.bcast(due, root=0)
 
 
 def _spatial_undershoot(violations: list[float], t: float, dt: float) -> None:

@@ -219,7 +219,8 @@ def test_outputs_of_a_box_run(outdir):
 
     cfg = _case("box", numerics__cells=4, numerics__cells_z=3, numerics__cells_x=5,
                 numerics__t_end=2.0, output__every=1.0, output__profile_times=[2.0],
-                output__xdmf_every=1.0, output__checkpoint_every=1.0)
+                output__xdmf_every=1.0, output__checkpoint_every=1.0,
+                output__checkpoint_wall_s=0.0)
     cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
                           perturbation={"amplitude": 0.5, "mode": 0, "seed": 3})
     comm = MPI.COMM_WORLD
@@ -279,3 +280,37 @@ def test_random_oblique_interface_is_periodic_seeded_and_bounded():
     one = load_config(_case("box", mixture__perturbation={"amplitude": 0.5, "mode": 1}))
     np.testing.assert_allclose(interface_displacement_xz(one, x, z),
                                0.5 * np.cos(2 * np.pi * z / 10.0), atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["box", "cross-section"])
+def test_min_wavelength_drops_the_short_modes_of_the_same_draw(kind):
+    """``mixture.perturbation.min_wavelength`` = 4 d on a 10 d period: the discrete Fourier
+    transform of eta on a 40-point periodic grid (exact for these trigonometric sums) has no
+    mode shorter than 4 d (m or |n| > 2) left, and every mode kept equals the full draw's
+    (the same amplitudes and phases, the same scale); below 2 d the key is refused."""
+    from feseg.initial import interface_displacement, interface_displacement_xz
+
+    def eta(lam: float) -> np.ndarray:
+        cfg = load_config(_case(kind, mixture__perturbation={"amplitude": 0.5, "mode": 0,
+                                                             "seed": 7,
+                                                             "min_wavelength": lam}))
+        s = np.arange(40) * 10.0 / 40
+        if kind == "cross-section":
+            return interface_displacement(cfg, s)
+        x, z = np.meshgrid(s, s, indexing="ij")
+        return interface_displacement_xz(cfg, x, z)
+
+    full, cut = np.fft.fftn(eta(2.0)), np.fft.fftn(eta(4.0))
+    k = np.abs(np.fft.fftfreq(40, d=1.0 / 40))  # mode numbers 0..20 on the 10 d period
+    long = np.ones(full.shape, dtype=bool)
+    for ax in range(full.ndim):
+        shape = [1] * full.ndim
+        shape[ax] = 40
+        long &= (k <= 2).reshape(shape)
+    scale = np.abs(full).max()
+    assert np.abs(full[~long]).max() > 0.1 * scale  # the full draw has short modes
+    assert np.abs(cut[~long]).max() < 1e-12 * scale
+    np.testing.assert_allclose(cut[long], full[long], rtol=0, atol=1e-12 * scale)
+    with pytest.raises(ConfigError, match="min_wavelength"):
+        load_config(_case(kind, mixture__perturbation={"amplitude": 0.5, "mode": 0,
+                                                       "min_wavelength": 1.5}))

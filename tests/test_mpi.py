@@ -103,7 +103,8 @@ def test_parallel_checkpoint_resume(binary, outdir):
 
     comm = comm_world
     raw = {**binary, "numerics": {"t_end": 600.0, "cells": 30},
-           "output": {"every": 50.0, "checkpoint_every": 100.0, "profile_times": [],
+           "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": 0.0,
+                      "profile_times": [],
                       "progress_every_s": 0.0}}
     full = simulate(load_config(raw), outdir / "full", comm=comm, progress=False,
                     prefix="mpi_ck_full_")

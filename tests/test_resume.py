@@ -23,6 +23,7 @@ cells = 40
 [output]
 every = 20.0
 checkpoint_every = 200.0
+checkpoint_wall_s = 0.0
 profile_times = [100.0, 2500.0]
 progress_every_s = 0.0
 """
@@ -140,7 +141,8 @@ def _partition_case():
     return {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
                         "composition": [0.5, 0.5], "initial": "heavy-near-base"},
             "numerics": {"t_end": 300.0, "cells": 30},
-            "output": {"every": 50.0, "checkpoint_every": 100.0, "profile_times": [250.0],
+            "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": 0.0,
+                       "profile_times": [250.0],
                        "progress_every_s": 0.0, "xdmf_every": 1e4}}
 
 
@@ -171,3 +173,31 @@ def test_resume_on_another_number_of_ranks(outdir, first):
             for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "steps"):
                 assert got[key] == pytest.approx(ref[key], rel=1e-9), key
     world.Barrier()
+
+
+@pytest.mark.parametrize("wall_s", [0.0, 1e6])
+def test_checkpoints_due_within_checkpoint_wall_s_are_skipped(tmp_path, wall_s):
+    """``output.checkpoint_wall_s``: with 0 every scheduled checkpoint is written (the file
+    holds the last one, the first step at or past t = 400 of a run to 500, checkpoint_every
+    100); with 10^6 s none is (a run of a second writes no checkpoint), and the diagnostics are
+    the same either way."""
+    import h5py
+
+    from feseg.params import load_config
+    from feseg.run import simulate
+
+    raw = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                       "composition": [0.5, 0.5]},
+           "numerics": {"t_end": 500.0, "cells": 20},
+           "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": wall_s,
+                      "profile_times": [], "progress_every_s": 0.0, "xdmf_every": 1e4}}
+    res = simulate(load_config(raw), tmp_path, progress=False, prefix="ckwall_")
+    ck = tmp_path / "checkpoint.h5"
+    if wall_s > 0:
+        assert not ck.exists()
+    else:
+        with h5py.File(ck, "r") as fh:
+            t_ck = float(fh.attrs["t"])
+        assert 400.0 <= t_ck < 500.0
+    ref = simulate(load_config(raw), None, progress=False, prefix="ckwall_")
+    assert [r["ycom_light"] for r in res.rows] == [r["ycom_light"] for r in ref.rows]
