@@ -328,7 +328,7 @@ def test_gray_chugunov_steady():
 def test_gray_chugunov_transient_table(t, ref):
     """Gray & Chugunov (2006) Cole-Hopf transient: phi_init = 0.5, S = 1, D = 0.1."""
     phi = analytic.gray_chugunov_transient(Z6, t, 1.0, 0.1)
-    np.testing.assert_allclose(phi, ref, atol=1e-5)
+    np.testing.assert_allclose(phi, ref, atol=0.51e-5)  # 5 decimals: rounding within 0.5e-5
 
 
 @pytest.mark.parametrize("phi_init", [0.3, 0.5, 0.8])

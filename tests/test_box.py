@@ -248,13 +248,15 @@ def test_outputs_of_a_box_run(outdir):
     resumed = simulate(load_config(copy.deepcopy(cfg)), outdir, comm=comm, progress=False,
                        prefix="boxres_", resume=True)
     assert resumed.rows[-1]["t"] == pytest.approx(3.0)
-    # it continued from the checkpointed state: the same inventories, and h and y_com moved on
-    # from the first run's last row by less than one output interval's change
-    a, b = first.rows[-1], resumed.rows[-1]
-    for name in ("light", "heavy"):
-        assert b[f"mean_f_{name}"] == pytest.approx(a[f"mean_f_{name}"], rel=1e-10)
-    dy = abs(first.rows[-1]["ycom_heavy"] - first.rows[-2]["ycom_heavy"])
-    assert 0 < abs(b["ycom_heavy"] - a["ycom_heavy"]) < 3 * dy
+    # it continued from the checkpoint (written past t = 1, not at t_end = 2), not from t = 0,
+    # and ends where the uninterrupted run to t = 3 ends
+    assert resumed.rows[0]["t"] >= 1.0
+    full = _run(cfg, "boxfull_", comm)
+    a, b = full.rows[-1], resumed.rows[-1]
+    assert b["steps"] == a["steps"]
+    for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "ke_kx0", "ke_kx_nonzero",
+                "mean_f_light"):
+        assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-30), key
 
 
 def test_random_oblique_interface_is_periodic_seeded_and_bounded():

@@ -269,10 +269,11 @@ def test_a_lagged_jacobian_gives_the_same_solution():
         load_config(_case(), ["numerics.jacobian_lag_persists=3"])
 
 
-def _flume(sides: str, prefix: str, wall_friction: float = 0.3):
-    """A monodisperse layer from rest between side walls 10 d apart, t = 0..20."""
+def _flume(sides: str, prefix: str, wall_friction: float = 0.3, kind: str = "cross-section"):
+    """A monodisperse layer from rest between side walls 10 d apart, t = 0..20 (``kind =
+    "column"``: the same layer in 1D)."""
     cfg = {"mixture": {"names": ["grain"], "density_ratios": [1.0], "composition": [1.0]},
-           "domain": {"kind": "cross-section", "sides": sides, "wall_friction": wall_friction,
+           "domain": {"kind": kind, "sides": sides, "wall_friction": wall_friction,
                       "width": 10.0},
            "numerics": {"cells": 8, "cells_z": 6, "t_end": 20.0, "quadrature_degree": 4},
            "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
@@ -283,15 +284,24 @@ def _flume(sides: str, prefix: str, wall_friction: float = 0.3):
 @pytest.mark.slow
 def test_side_walls_slow_the_flow_in_order_and_keep_it_symmetric():
     """Walls 10 d apart on a 24 d layer (a Janssen-like channel): free-slip walls leave the
-    z-invariant column (v_avg 1.50 at t = 20), Coulomb friction walls slow it the more the
-    larger mu_w (0.475 at mu_w = 0.05, 0.037 at 0.3) and no-slip walls most (0.019, u = 0 on
-    the walls); the flow stays mirror-symmetric about z = W/2, and a friction wall slips."""
+    z-invariant column (v_avg 1.50 at t = 20: the 1D column's to 1e-4, as in
+    test_z_invariant_section_is_the_column), Coulomb friction walls slow it the more the
+    larger mu_w (0.4753 at mu_w = 0.05, 0.03661 at 0.3) and no-slip walls most (0.01881, u = 0
+    on the walls); those three are pinned to 1e-3 (regression values of this mesh, 8 x 6 cells,
+    not converged ones); the flow stays mirror-symmetric about z = W/2, and a friction wall
+    slips."""
     runs = {"free-slip": _flume("free-slip", "fl_fs_"),
             "friction 0.05": _flume("friction", "fl_f05_", 0.05),
             "friction 0.3": _flume("friction", "fl_f3_", 0.3),
             "no-slip": _flume("no-slip", "fl_ns_")}
     v = {k: r.rows[-1]["v_avg"] for k, r in runs.items()}
     assert v["free-slip"] > v["friction 0.05"] > v["friction 0.3"] > v["no-slip"] > 0, v
+    column = _flume("periodic", "fl_col_", kind="column")
+    for a, b in zip(column.rows, runs["free-slip"].rows, strict=True):
+        assert b["v_avg"] == pytest.approx(a["v_avg"], rel=1e-4), a["t"]
+    for key, pinned in (("friction 0.05", 0.4753), ("friction 0.3", 0.03661),
+                        ("no-slip", 0.01881)):
+        assert v[key] == pytest.approx(pinned, rel=1e-3), (key, v[key])
     for key, r in runs.items():
         m = r.model
         V, idx = m.W.sub(0).collapse()
@@ -306,3 +316,26 @@ def test_side_walls_slow_the_flow_in_order_and_keep_it_symmetric():
             assert np.abs(u[wall]).max() == 0.0
         else:
             assert np.abs(u[wall, 2]).max() == 0.0 and u[wall, 0].max() > 0.1  # slips
+
+
+def test_a_resumed_cross_section_run_ends_on_the_uninterrupted_one(tmp_path):
+    """Checkpoint and --resume in 2D (the section's lid multiplier, pressure and periodic
+    constraint in the stored history): a light-near-base section stopped two steps before its
+    end, past its last checkpoint, and resumed, ends at t = 20 on the uninterrupted run's steps
+    and to 1e-9 in h, v_avg, y_com and the in-plane energy (the 1D resume: 1e-9 to 1e-12)."""
+    cfg = _case(numerics__cells=6, numerics__cells_z=4, numerics__t_end=20.0,
+                output__checkpoint_every=2.0, output__checkpoint_wall_s=0.0)
+    cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
+                          perturbation={"amplitude": 0.5, "mode": 1})
+    full = simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False,
+                    prefix="secres_")
+    cut = tmp_path / "cut"
+    simulate(load_config(cfg), cut, comm=MPI.COMM_SELF, progress=False,
+             stop_after_steps=full.stats.steps - 2, prefix="secres_")
+    res = simulate(load_config(cfg), cut, comm=MPI.COMM_SELF, progress=False, resume=True,
+                   prefix="secres_")
+    assert res.rows[0]["t"] > 0.0  # from the checkpoint, not from the start
+    a, b = full.rows[-1], res.rows[-1]
+    assert b["t"] == a["t"] == pytest.approx(20.0) and b["steps"] == a["steps"]
+    for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "ke_plane"):
+        assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-30), key

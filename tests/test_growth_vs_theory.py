@@ -41,7 +41,9 @@ def test_frozen_base_mode_grows_at_the_linear_rate_on_a_coarse_mesh(tmp_path):
     sigma = meta["sigma_seed"]
     s = gvt.measured_rate(t, A, 110.0, 150.0)
     assert math.isclose(sigma, 2.6204e-3, rel_tol=1e-3), sigma
-    assert abs(s / sigma - 1.0) < 0.024, (s, sigma)  # measured -2.36 %
+    # the known error of this coarse mesh (5 Q2 cells a wavelength; measured -2.36 %), pinned
+    # from both sides: a regression pin, the convergence to sigma is the benchmark's (above)
+    assert -0.026 < s / sigma - 1.0 < -0.021, (s, sigma)
     # the local rate is constant over the window (the base is frozen, the run linear)
     tm, r = gvt.local_rate(t, A)
     inside = (tm > 110.0) & (tm < 150.0)

@@ -76,7 +76,7 @@ def test_feseg_and_peer_agree_over_the_spin_up(differences):
     assert d["v_avg"] < 3e-3
     assert d["h"] < 6e-3
     assert d["ycom"] < 5e-3
-    assert d["f_light"] < 5e-3
+    assert d["f_light"] < 3e-3  # measured 1.5e-3: 2x
 
 
 def test_disagreement_shrinks_under_refinement(differences):

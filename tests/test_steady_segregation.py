@@ -66,6 +66,12 @@ def steady_runs():
 
 @pytest.mark.mpi
 def test_steady_profile_converges_to_exact(steady_runs):
+    """max |f_H - exact| and |y_com,H - exact| against the floored model's own exact state
+    (the model's pressure floor) on 25, 50, 100 P2 cells: measured 7.5e-5, 3.5e-5, 1.7e-5 and
+    2.9e-4, 1.4e-4, 7.1e-5 d, both first order (the automatic floor is the weight of the top
+    cell, so the exact state it is compared with changes with the mesh, and the surface layer
+    where 1/eta ~ (h - y)^(-1/2) limits P2 to first order). Bounds: about twice the measured
+    errors, and a rate between 0.9 and 1.3."""
     rh = DEFAULTS["rheology"]
     I = analytic.steady_inertial_number(THETA, rh["mu_s"], rh["mu_m"], rh["I0"])
     phi, a = rh["phi_max"] - rh["beta"] * I, (0.35 - 0.27 * I) / 3
@@ -81,17 +87,21 @@ def test_steady_profile_converges_to_exact(steady_runs):
         errs.append((err, abs(res.rows[-1]["ycom_heavy"] - ycom_e)))
     errs = np.array(errs)
     print("max |f - f_exact|, |ycom_H - exact|:", errs)
-    assert np.all(np.diff(errs[:, 0]) < 0)
-    assert errs[-1, 0] < 2e-3
-    assert errs[-1, 1] < 5e-3  # in d
-    assert np.log2(errs[-2, 0] / errs[-1, 0]) > 0.9
+    assert np.all(np.diff(errs, axis=0) < 0)
+    assert errs[-1, 0] < 4e-5
+    assert errs[-1, 1] < 1.5e-4  # in d
+    rates = np.log2(errs[-2] / errs[-1])
+    assert np.all((0.9 < rates) & (rates < 1.3)), rates
 
 
 @pytest.mark.mpi
 def test_floor_changes_centre_of_mass_little(steady_runs):
     """Against the floor-free closed form (feseg.analytic: y_cm,H / h = 0.287 at c = 3).
 
-    The automatic floor shrinks with the top cell, so the error must fall under refinement.
+    The automatic floor shrinks with the top cell, so the error must fall under refinement:
+    |y_com,H/h - exact| = 1.5e-5, 4.0e-6, 2.7e-6 on 25, 50, 100 cells (docs/numerics-1d.md);
+    bounded by about twice the 100-cell value. The light and heavy centres of mass of a 50/50
+    mixture sum to h (measured: to -1.5e-5 relative on 100 cells; bounded by twice that).
     """
     res = steady_runs[100]
     h = res.model.h
@@ -103,7 +113,8 @@ def test_floor_changes_centre_of_mass_little(steady_runs):
     ycom = analytic.centre_of_mass(y, f)  # 0.287 h: tests/test_analytic.py checks it
     errs = [abs(r.rows[-1]["ycom_heavy"] / r.model.h - ycom / h) for r in steady_runs.values()]
     print("|ycom_H/h - exact|, floor-free:", errs)
-    assert errs[-1] < errs[0]
-    assert errs[-1] < 3e-3
+    assert np.all(np.diff(errs) < 0)
+    assert errs[-1] < 6e-6
     # light and heavy centres of mass mirror each other for a 50/50 mixture
-    assert res.rows[-1]["ycom_light"] + res.rows[-1]["ycom_heavy"] == pytest.approx(h, rel=2e-3)
+    ysum = res.rows[-1]["ycom_light"] + res.rows[-1]["ycom_heavy"]
+    assert ysum == pytest.approx(h, rel=3e-5)

@@ -55,11 +55,14 @@ def test_analyse_recovers_a_known_series():
 @pytest.mark.slow
 def test_case_1a_growth_rate_and_first_peak():
     """gamma (d ln v_rms / dt at t = 0), the time and the value of the first v_rms peak within
-    3 % of the published numbers, on 24^2 Q2 cells."""
+    3 % of the published numbers, on 24^2 Q2 cells (the issue's test). Measured there (the
+    benchmark, benchmarks/results/van_keken.md): gamma -0.36 %, peak value +0.36 %, both held
+    to 1 % here; t_peak +2.44 %, which converges from above (+4.33, +2.44, +1.08, +0.07 % on
+    16^2 to 64^2), so it is held to (0, 3 %)."""
     row = vk.run_case("1a", CELLS, comm=MPI.COMM_SELF, t_end=230.0)
     assert row["status"] == "ok", row["status"]
-    assert row["gamma_fit"] == pytest.approx(0.010940, rel=0.03)
-    assert row["t_peak"] == pytest.approx(208.99, rel=0.03)
-    assert row["vrms_peak"] == pytest.approx(0.00309, rel=0.03)
+    assert row["gamma_fit"] == pytest.approx(0.010940, rel=0.01)
+    assert 0.0 < row["t_peak"] / 208.99 - 1.0 < 0.03, row["t_peak"]
+    assert row["vrms_peak"] == pytest.approx(0.00309, rel=0.01)
     # the mixture's inventory is kept (the transport is conservative)
     assert row["mass_drift"] < 1e-10
