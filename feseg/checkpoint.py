@@ -55,8 +55,11 @@ def check_config(stored_toml: str, cfg: Config, path: Path) -> None:
             if any(dotted == r or (r.endswith(".") and dotted.startswith(r)) for r in RESUMABLE):
                 continue
             old = stored.get(sec, {}).get(key, "<absent>")
-            if old == "<absent>" and _plain(DEFAULTS.get(sec, {}).get(key)) == _plain(value):
+            default = DEFAULTS.get(sec, {}).get(key)
+            if old == "<absent>" and _plain(default) == _plain(value):
                 continue  # a key newer than the checkpoint, at its default: the same run
+            if isinstance(old, dict) and isinstance(default, dict):
+                old = {**default, **old}  # the same for a newer sub-key (mixture.perturbation)
             if _plain(old) != _plain(value):
                 raise ConfigError(
                     dotted, f"is {_show(value)} here but {_show(old)} in the checkpoint {path}; "

@@ -176,12 +176,15 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     * side walls (free-slip, no-slip, friction): n > 0 gives eta = A cos(pi n z / W), the wall
       modes (n half-wavelengths; a box of width W/2 with walls then holds the periodic mode-1
       state of width W);
-    * n = 0: a seeded random sum of the modes m = 1..W/2 (wavelengths down to 2 d) with normal
-      amplitudes and uniform phases, scaled so that max |eta| = A. ``min_wavelength``
-      (lambda_min, default 2 d) then drops the modes shorter than lambda_min, so that a mesh
-      with >= 4 cells per lambda_min holds the seed it is given (a 2 d mode on 2 d cells
-      aliases onto the long modes): the modes kept have the amplitudes and phases of the full
-      draw (max |eta| <= A), so every mesh that resolves lambda_min starts from the same eta.
+    * n = 0: a seeded random sum of the modes m = 1..W/2 (wavelengths W/m down to 2 d; with
+      walls 2W/m, down to 4 d) with normal amplitudes and uniform phases, scaled so that
+      max |eta| = A. ``min_wavelength`` lambda_min > 2 d then drops the modes shorter than
+      lambda_min, so that a mesh with >= 4 cells per lambda_min holds the seed it is given (a
+      2 d mode on 2 d cells aliases onto the long modes): the modes kept have the amplitudes
+      and phases of the full draw, so every mesh that resolves lambda_min starts from the same
+      eta. Its max |eta| is then that of the kept part, usually well below A (seed 1, W = 20,
+      lambda_min = 8: 0.29 A), and it can exceed A a little. The default 2 keeps the draw as
+      it is.
     A = 0 gives the z-invariant state.
     """
     p = cfg["mixture.perturbation"]
@@ -198,8 +201,9 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     k = (math.pi if walls else 2 * math.pi) * m[:, None] / W
     eta = lambda s: (amp[:, None] * np.cos(k * s + (0.0 if walls else phase[:, None])))
     scale = np.abs(eta(np.linspace(0.0, W, 4001)).sum(axis=0)).max()
-    wavelength = (2.0 if walls else 1.0) * W / m  # the wall modes: n half-wavelengths in W
-    amp[wavelength < p["min_wavelength"] - 1e-9] = 0.0  # after the scale: the rest keep theirs
+    if p["min_wavelength"] > 2.0:
+        wavelength = (2.0 if walls else 1.0) * W / m  # the wall modes: m half-wavelengths in W
+        amp[wavelength < p["min_wavelength"] - 1e-9] = 0.0  # after the scale: the rest keep theirs
     return A * eta(z - p["shift"]).sum(axis=0) / scale
 
 
@@ -211,9 +215,10 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
     0 <= m <= max(2, L/2), |n| <= max(2, W/2) (wavelengths down to 2 d in each direction;
     (0, 0) and the duplicates (0, n < 0) left out), with normal amplitudes and uniform
     phases, scaled so that max |eta| = A: it holds downslope (m > 0) as well as cross-slope
-    (m = 0) modes. ``min_wavelength`` lambda_min then drops every mode with L/m < lambda_min
-    (m > 0) or W/|n| < lambda_min (n != 0); the rest keep the amplitudes of the full draw, as in
-    :func:`interface_displacement`.
+    (m = 0) modes. ``min_wavelength`` lambda_min > 2 d then drops every mode with
+    L/m < lambda_min (m > 0) or W/|n| < lambda_min (n != 0); the rest keep the amplitudes of
+    the full draw, as in :func:`interface_displacement` (max |eta| is then the kept part's:
+    the demo config's seed 1 with lambda_min = 8 d starts at 0.166 A).
     """
     p = cfg["mixture.perturbation"]
     A, n = p["amplitude"], p["mode"]
@@ -229,6 +234,7 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
     lam, m_k, n_k = p["min_wavelength"] - 1e-9, mx[keep], np.abs(mz[keep])
     short = ((m_k > 0) & (L / np.maximum(m_k, 1) < lam)) | ((n_k > 0) & (W / np.maximum(n_k, 1)
                                                                         < lam))
+    short &= p["min_wavelength"] > 2.0  # the default keeps the draw as it is
 
     def eta(xs: np.ndarray, zs: np.ndarray) -> np.ndarray:
         """The mode sum at the points, a chunk of modes at a time (memory O(points))."""

@@ -536,11 +536,18 @@ def _validate_domain(merged: dict) -> None:
                           f"must be an integer in [0, 1000]; 0 = seeded random (got {mode!r})")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("mixture.perturbation.seed", f"must be an integer >= 0 (got {seed!r})")
-    lam, W = pert["min_wavelength"], dom["width"]
-    if (isinstance(lam, bool) or not isinstance(lam, (int, float)) or not math.isfinite(lam)
-            or lam < 2.0 or (mode == 0 and amp > 0 and lam > W)):
+    lam = pert["min_wavelength"]
+    # the longest mode: W periodic, 2 W between walls (a cross-section only: the box's random
+    # start needs periodic sides)
+    longest = dom["width"] * (1.0 if dom["sides"] == "periodic" else 2.0)
+    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not math.isfinite(lam):
+        raise ConfigError("mixture.perturbation.min_wavelength", f"must be a number in d "
+                          f"(got {lam!r})")
+    if lam < 2.0 or (lam > 2.0 and dom["kind"] != "column" and mode == 0 and amp > 0
+                     and lam > longest):
         raise ConfigError("mixture.perturbation.min_wavelength",
-                          f"must be a number in [2, domain.width = {W:g}] d (got {lam!r})")
+                          f"must be a number in [2, {longest:g}] d (2 d up to the longest "
+                          f"mode of the width) (got {lam!r})")
     pert["min_wavelength"] = float(lam)
     shift = pert["shift"]
     if isinstance(shift, bool) or not isinstance(shift, (int, float)) or not math.isfinite(shift):

@@ -10,8 +10,9 @@ it with the shared :class:`feseg.stepper.Stepper` from ``numerics.t_start`` to `
 * outputs fall at exact times, on the integrator's interpolating polynomial
   (:mod:`feseg.recorder`);
 * a checkpoint is written every ``output.checkpoint_every`` (one that falls less than
-  ``output.checkpoint_wall_s`` wall seconds after the last is skipped: a run of a few seconds
-  does not write a dozen), and on Ctrl-C (SIGINT) or SIGTERM: the run then stops after the
+  ``output.checkpoint_wall_s`` wall seconds after the last is kept in memory and written only
+  if no later one replaces it before the run ends or fails: a run of a few seconds writes one,
+  not a dozen), and on Ctrl-C (SIGINT) or SIGTERM: the run then stops after the
   current step with :class:`Interrupted`, and ``--resume`` goes on from there.
 """
 
@@ -201,34 +202,22 @@ def simulate(
     prog = _Progress(comm, cfg["output.progress_every_s"] if progress else 0.0, t_start,
                      nu["t_end"])
 
-    last_ck = [time.perf_counter()]  # the wall time of the last checkpoint (the start first)
-
-    def write_checkpoint(dt_next: float, scheduled: bool = False) -> None:
-        """Flush the buffered outputs, then write the checkpoint (timed as output). A
-        ``scheduled`` one (past a multiple of output.checkpoint_every) is skipped while fewer
-        than output.checkpoint_wall_s wall seconds have passed since the last one."""
-        if scheduled and not _wall_due(comm, last_ck[0], cfg["output.checkpoint_wall_s"]):
-            return
-        last_ck[0] = time.perf_counter()
-        rec.flush()
-        tt = time.perf_counter()
-        try:
-            checkpoint.write(ck_path, model.W, comm, cfg, hist,
-                             {"t": hist.newest.t, "dt": dt_next, "steps": stats.steps,
-                              "newton_its": stats.newton_its, "linear_its": stats.linear_its,
-                              "rejected": stats.rejected, "ctrl_err_prev": stepper.err_prev,
-                              "ctrl_last_dt": rec.last_dt}, rec.avg_acc)
-        finally:
-            stats.output_s += time.perf_counter() - tt
-
+    ck = (_Checkpointer(ck_path, model, comm, cfg, stats, stepper, rec, hist)
+          if ck_path is not None else None)
     tic = time.perf_counter()
     try:
         with _StopSignal(comm) as stop:
             if resume_t is None:
                 rec.emit_until(hist, t_start)
-            dt = _loop(model, cfg, comm, stepper, hist, rec, stats, prog, stop, dt,
-                       write_checkpoint if ck_path is not None else None, tic,
-                       stop_after_steps, on_attempt)
+            try:
+                dt = _loop(model, cfg, comm, stepper, hist, rec, stats, prog, stop, dt, ck,
+                           tic, stop_after_steps, on_attempt)
+            except SimulationError:
+                if ck is not None:  # the last good checkpoint on disk, to resume from
+                    ck.write_pending()
+                raise
+            if ck is not None and hist.newest.t >= nu["t_end"] - 1e-9:  # not when cut short
+                ck.write_pending()
     finally:
         # whatever ends the run (t_end, an interrupt, a failure), the buffered rows, profiles
         # and frames are written by rec.close(); its time counts as output, not solve
@@ -241,8 +230,9 @@ def simulate(
 
 
 def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, rec: Recorder,
-          stats: RunStats, prog: _Progress, stop: _StopSignal, dt: float, write_checkpoint,
-          tic: float, stop_after_steps: int | None, on_attempt) -> float:
+          stats: RunStats, prog: _Progress, stop: _StopSignal, dt: float,
+          ck: _Checkpointer | None, tic: float, stop_after_steps: int | None,
+          on_attempt) -> float:
     """Step from hist.newest to t_end; returns the dt a further step would take."""
     nu = cfg.sections["numerics"]
     t_end, ce = nu["t_end"], cfg["output.checkpoint_every"]
@@ -266,7 +256,7 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
             dt = _rejected(a, t, dt, q, stepper, stats, consecutive + 1, nu, comm)
             consecutive += 1
             if stop.requested():
-                _interrupt(write_checkpoint, t, dt, comm)
+                _interrupt(ck, t, dt, comm)
             continue
         consecutive, bounds_cuts = 0, []
         stats.steps += 1
@@ -277,14 +267,66 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         rec.emit_until(hist, t)
         dt = stepper.dt_after_acceptance(a, dt, q)
         prog(t, dt, a.its, stats)
-        if write_checkpoint is not None and t >= next_ck - 1e-9 and t < t_end - 1e-9:
-            write_checkpoint(dt, scheduled=True)
+        if ck is not None and t >= next_ck - 1e-9 and t < t_end - 1e-9:
+            ck.scheduled(dt)
             next_ck = (math.floor(t / ce + 1e-9) + 1) * ce
         if stop.requested():
-            _interrupt(write_checkpoint, t, dt, comm)
+            _interrupt(ck, t, dt, comm)
         if stop_after_steps is not None and stats.steps >= stop_after_steps:
             break
     return dt
+
+
+class _Checkpointer:
+    """Writes the checkpoints of a run with an output folder. A checkpoint falls due past each
+    multiple of output.checkpoint_every (:meth:`scheduled`); one due less than
+    output.checkpoint_wall_s wall seconds after the last write is kept in memory instead (the
+    history's states, the counters, the averaging sums: references, nothing is copied) and
+    written when the run ends or fails (:meth:`write_pending`), so a finished run leaves the
+    same last checkpoint as with every one written. An interrupt writes one at once
+    (:meth:`now`)."""
+
+    def __init__(self, path: Path, model, comm: MPI.Comm, cfg: Config, stats: RunStats,
+                 stepper: Stepper, rec: Recorder, hist: History):
+        self.path, self.model, self.comm, self.cfg = path, model, comm, cfg
+        self.stats, self.stepper, self.rec, self.hist = stats, stepper, rec, hist
+        self.last = time.perf_counter()  # the wall time of the last write (the start first)
+        self.pending: tuple | None = None
+
+    def _snapshot(self, dt_next: float) -> tuple[History, dict, dict]:
+        """What a checkpoint now holds (the states are never changed in place)."""
+        st, hist = self.stats, self.hist
+        attrs = {"t": hist.newest.t, "dt": dt_next, "steps": st.steps,
+                 "newton_its": st.newton_its, "linear_its": st.linear_its,
+                 "rejected": st.rejected, "ctrl_err_prev": self.stepper.err_prev,
+                 "ctrl_last_dt": self.rec.last_dt}
+        return History(hist.q_max, list(hist.states)), attrs, dict(self.rec.avg_acc)
+
+    def scheduled(self, dt_next: float) -> None:
+        """A checkpoint due by simulated time: written, or kept while the wall gate is shut."""
+        if _wall_due(self.comm, self.last, self.cfg["output.checkpoint_wall_s"]):
+            self.now(dt_next)
+        else:
+            self.pending = self._snapshot(dt_next)
+
+    def now(self, dt_next: float) -> None:
+        """Flush the buffered outputs and write a checkpoint of the current state."""
+        self._write(self._snapshot(dt_next))
+
+    def write_pending(self) -> None:
+        """Write the checkpoint kept in memory, if any (collective)."""
+        if self.pending is not None:
+            self._write(self.pending)
+
+    def _write(self, snap: tuple[History, dict, dict]) -> None:
+        """Flush the outputs, then write ``snap`` (timed as output)."""
+        self.pending, self.last = None, time.perf_counter()
+        self.rec.flush()
+        tt = time.perf_counter()
+        try:
+            checkpoint.write(self.path, self.model.W, self.comm, self.cfg, *snap)
+        finally:
+            self.stats.output_s += time.perf_counter() - tt
 
 
 def _wall_due(comm: MPI.Comm, last: float, wall_s: float) -> bool:
@@ -322,11 +364,11 @@ def _rejected(a: Attempt, t: float, dt: float, q: int, stepper: Stepper, stats: 
     return dt_next
 
 
-def _interrupt(write_checkpoint, t: float, dt: float, comm: MPI.Comm) -> None:
+def _interrupt(ck: _Checkpointer | None, t: float, dt: float, comm: MPI.Comm) -> None:
     """Write a checkpoint (if there is an output folder) and stop with :class:`Interrupted`."""
     where = "no output folder, so no checkpoint"
-    if write_checkpoint is not None:
-        write_checkpoint(dt)
+    if ck is not None:
+        ck.now(dt)
         where = "checkpoint written; continue with --resume"
     raise Interrupted(f"interrupted at t = {t:.6g} ({where})")
 

@@ -316,3 +316,34 @@ def test_min_wavelength_drops_the_short_modes_of_the_same_draw(kind):
     with pytest.raises(ConfigError, match="min_wavelength"):
         load_config(_case(kind, mixture__perturbation={"amplitude": 0.5, "mode": 0,
                                                        "min_wavelength": 1.5}))
+
+
+def test_min_wavelength_with_side_walls_keeps_the_long_wall_modes():
+    """Between side walls the random start is a sum of cos(pi m z / W), wavelength 2 W / m, on
+    W = 10: m = 1..5 (20 d down to 4 d). min_wavelength = 5 d keeps m <= 4 (5 d exactly is
+    kept) with the full draw's coefficients (the cosine transform on the 41-point grid with
+    halved end weights, exact for these sums) and drops m = 5; 20 d is allowed (the longest
+    wall mode), 21 d is refused."""
+    from feseg.initial import interface_displacement
+
+    def cfg(lam: float) -> dict:
+        return _case("cross-section", domain__sides="free-slip",
+                     mixture__perturbation={"amplitude": 0.5, "mode": 0, "seed": 7,
+                                            "min_wavelength": lam})
+
+    z = np.linspace(0.0, 10.0, 41)
+    w = np.full(z.size, 1.0)
+    w[[0, -1]] = 0.5
+
+    def coeffs(lam: float) -> np.ndarray:
+        eta = interface_displacement(load_config(cfg(lam)), z)
+        return np.array([(w * eta * np.cos(np.pi * m * z / 10.0)).sum() for m in range(8)])
+
+    full, cut = coeffs(2.0), coeffs(5.0)
+    scale = np.abs(full).max()
+    assert np.abs(full[5]) > 0.05 * scale and np.abs(full[6:]).max() < 1e-12 * scale
+    np.testing.assert_allclose(cut[:5], full[:5], rtol=0, atol=1e-12 * scale)
+    assert np.abs(cut[5:]).max() < 1e-12 * scale
+    assert np.abs(coeffs(20.0)[2:]).max() < 1e-12 * scale  # only m = 1 left
+    with pytest.raises(ConfigError, match="min_wavelength"):
+        load_config(cfg(21.0))

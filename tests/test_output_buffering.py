@@ -27,7 +27,7 @@ def _column(**over) -> dict:
                        "composition": [0.5, 0.5]},
            "numerics": {"cells": 20, "t_end": 120.0},
            "output": {"every": 10.0, "progress_every_s": 0.0, "profile_times": [50.0, 100.0],
-                      "xdmf_every": 25.0, "checkpoint_every": 60.0}}
+                      "xdmf_every": 25.0, "checkpoint_every": 60.0, "checkpoint_wall_s": 0.0}}
     for key, v in over.items():
         sec, k = key.split("__")
         cfg.setdefault(sec, {})[k] = v

@@ -175,29 +175,74 @@ def test_resume_on_another_number_of_ranks(outdir, first):
     world.Barrier()
 
 
-@pytest.mark.parametrize("wall_s", [0.0, 1e6])
-def test_checkpoints_due_within_checkpoint_wall_s_are_skipped(tmp_path, wall_s):
-    """``output.checkpoint_wall_s``: with 0 every scheduled checkpoint is written (the file
-    holds the last one, the first step at or past t = 400 of a run to 500, checkpoint_every
-    100); with 10^6 s none is (a run of a second writes no checkpoint), and the diagnostics are
-    the same either way."""
+def test_checkpoints_within_checkpoint_wall_s_are_held_back(tmp_path, monkeypatch):
+    """``output.checkpoint_wall_s``: a run to t = 500 with checkpoint_every = 100 writes its
+    four due checkpoints with 0 s, and only the last of them with 10^6 s (kept in memory, written
+    when the run ends); the two files hold the same checkpoint (t past 400, the same states,
+    counters and controller), and --resume to 600 from either ends on the same row. A run cut
+    short (stop_after_steps, the tests' stand-in for a kill) writes none."""
     import h5py
 
+    from feseg import checkpoint
     from feseg.params import load_config
+    from feseg.run import simulate
+
+    writes = []
+    real = checkpoint.write
+    monkeypatch.setattr(checkpoint, "write", lambda *a: (writes.append(a[4].newest.t), real(*a)))
+    raw = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                       "composition": [0.5, 0.5]},
+           "numerics": {"t_end": 500.0, "cells": 20},
+           "output": {"every": 50.0, "checkpoint_every": 100.0, "profile_times": [],
+                      "progress_every_s": 0.0, "xdmf_every": 1e4}}
+    stored, ends = {}, {}
+    for wall_s in (0.0, 1e6):
+        cfg = {**raw, "output": {**raw["output"], "checkpoint_wall_s": wall_s}}
+        writes.clear()
+        simulate(load_config(cfg), tmp_path / str(wall_s), progress=False, prefix="ckwall_")
+        stored[wall_s] = list(writes)
+        with h5py.File(tmp_path / str(wall_s) / "checkpoint.h5", "r") as fh:
+            ends[wall_s] = ({k: v for k, v in fh.attrs.items() if k != "config"},
+                            [fh[f"state_{j}"][()] for j in range(len(fh["hist_t"]))])
+        longer = load_config(cfg, ["numerics.t_end=600"])
+        res = simulate(longer, tmp_path / str(wall_s), progress=False, resume=True,
+                       prefix="ckwall_")
+        ends[wall_s] += (res.rows[-1],)
+    assert len(stored[0.0]) == 4 and [int(t // 100) for t in stored[0.0]] == [1, 2, 3, 4]
+    assert stored[1e6] == stored[0.0][-1:]
+    (a0, s0, r0), (a1, s1, r1) = ends[0.0], ends[1e6]
+    assert a0 == a1 and all(np.array_equal(x, y) for x, y in zip(s0, s1, strict=True))
+    assert r0 == r1
+    writes.clear()
+    cfg = {**raw, "output": {**raw["output"], "checkpoint_wall_s": 1e6}}
+    simulate(load_config(cfg), tmp_path / "cut", progress=False, stop_after_steps=20,
+             prefix="ckwall_")
+    assert writes == [] and not (tmp_path / "cut" / "checkpoint.h5").exists()
+
+
+def test_a_checkpoint_without_a_newer_sub_key_resumes(tmp_path):
+    """A checkpoint written before ``mixture.perturbation.min_wavelength`` existed (its stored
+    config lacks the sub-key) resumes when the key is at its default, and is refused when not."""
+    import h5py
+
+    from feseg.params import ConfigError, load_config
     from feseg.run import simulate
 
     raw = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
                        "composition": [0.5, 0.5]},
-           "numerics": {"t_end": 500.0, "cells": 20},
-           "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": wall_s,
+           "numerics": {"t_end": 200.0, "cells": 20},
+           "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": 0.0,
                       "profile_times": [], "progress_every_s": 0.0, "xdmf_every": 1e4}}
-    res = simulate(load_config(raw), tmp_path, progress=False, prefix="ckwall_")
-    ck = tmp_path / "checkpoint.h5"
-    if wall_s > 0:
-        assert not ck.exists()
-    else:
-        with h5py.File(ck, "r") as fh:
-            t_ck = float(fh.attrs["t"])
-        assert 400.0 <= t_ck < 500.0
-    ref = simulate(load_config(raw), None, progress=False, prefix="ckwall_")
-    assert [r["ycom_light"] for r in res.rows] == [r["ycom_light"] for r in ref.rows]
+    simulate(load_config(raw), tmp_path, progress=False, prefix="cknew_")
+    with h5py.File(tmp_path / "checkpoint.h5", "r+") as fh:
+        toml = fh.attrs["config"]
+        assert "min_wavelength = 2.0" in toml
+        fh.attrs["config"] = "\n".join(line.replace(", min_wavelength = 2.0", "")
+                                        for line in toml.splitlines())
+    res = simulate(load_config(raw, ["numerics.t_end=250"]), tmp_path, progress=False,
+                   resume=True, prefix="cknew_")
+    assert res.rows[-1]["t"] == pytest.approx(250.0)
+    other = load_config(raw, ["numerics.t_end=300", "mixture.perturbation={amplitude = 0.0, "
+                              "mode = 1, shift = 0.0, seed = 0, min_wavelength = 4.0}"])
+    with pytest.raises(ConfigError, match=r"mixture\.perturbation"):
+        simulate(other, tmp_path, progress=False, resume=True, prefix="cknew_")
