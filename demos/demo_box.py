@@ -107,7 +107,7 @@ if ROOT0:
     r_sec = rate(sec["t"], sec["ke_plane"], t_lo, t_hi)
     checks.check(f"box: the k_x = 0 energy grows, t = {t_lo:g}-{t_hi:g}", r_box, 0.0, math.inf)
     checks.check(f"box: k_x = 0 energy growth / section's, t = {t_lo:g}-{t_hi:g}",
-                 r_box / r_sec, 0.9, 1.1, "the same rolls (measured 0.97 on 2 d cells)",
+                 r_box / r_sec, 0.9, 1.1, "the same rolls (measured 0.92 on 2 d cells)",
                  full=True)
     j = np.argmin(abs(sec["t"] - min(200.0, T_END)))
     k = np.argmin(abs(t - sec["t"][j]))
