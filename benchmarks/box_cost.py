@@ -21,9 +21,11 @@
         frozen): by LU of it, and by the Schur block preconditioners built on it.
 
     python -m benchmarks.box_cost seed [--meshes 10x12x10,13x16x13,16x12x16,20x12x20]
+            [--min-wavelength 2]
         The k_x = 0 seed of the random oblique interface, amp_heavy_1 of the discrete initial
-        state, on NXxNYxNZ cells (docs/box-3d.md, section 4: the shortest waves alias on
-        2 d cells).
+        state, on NXxNYxNZ cells (docs/box-3d.md, section 4: with every mode down to 2 d,
+        ``--min-wavelength 2``, the shortest waves alias on 2 d cells; the config's 8 d cut
+        gives every mesh the same seed).
 
 JIT time is reported apart (the ``compile`` column).
 """
@@ -51,11 +53,14 @@ from feseg.params import load_config
 CONFIG = "demos/configs/box_binary_r2_25deg_light_near_base.toml"
 
 
-def _config(nx: int, ny: int, nz: int, q: int):
-    """The coarse demo box with other cell counts and quadrature degree q."""
+def _config(nx: int, ny: int, nz: int, q: int, min_wavelength: float | None = None):
+    """The coarse demo box with other cell counts and quadrature degree q (and another
+    ``mixture.perturbation.min_wavelength``, if given)."""
     with open(CONFIG, "rb") as fh:
         cfg = tomllib.load(fh)
     cfg["numerics"].update(cells=ny, cells_z=nz, cells_x=nx, quadrature_degree=q)
+    if min_wavelength is not None:
+        cfg["mixture"]["perturbation"]["min_wavelength"] = min_wavelength
     cfg["output"]["progress_every_s"] = 0.0
     return load_config(cfg)
 
@@ -290,11 +295,12 @@ def picard(cells: list[int], dt: float) -> None:
                     {**ksp_options("schur-gamg", comm, True), **NODE}, True, ref)
 
 
-def seed(meshes: list[str]) -> None:
+def seed(meshes: list[str], min_wavelength: float | None) -> None:
     """amp_heavy_1 (the z-mode 1 of the heavy species, k_x = 0) at t = 0 on each mesh."""
     for spec in meshes:
         nx, ny, nz = (int(v) for v in spec.lower().split("x"))
-        m = BoxModel(_config(nx, ny, nz, 6), MPI.COMM_WORLD, prefix=f"bc_seed{nx}_{ny}_{nz}_")
+        m = BoxModel(_config(nx, ny, nz, 6, min_wavelength), MPI.COMM_WORLD,
+                     prefix=f"bc_seed{nx}_{ny}_{nz}_")
         m.set_initial_state(m.cfg)
         amp = m.scalars(m.w.x.array.copy())["amp_heavy_1"]
         if m.comm.rank == 0:
@@ -321,9 +327,11 @@ def main() -> None:
     pic.add_argument("--dt", type=float, default=5.0)
     sd = sub.add_parser("seed")
     sd.add_argument("--meshes", default="10x12x10,13x16x13,16x12x16,20x12x20")
+    sd.add_argument("--min-wavelength", type=float, default=None,
+                    help="the seed's shortest mode (default: the config's 8 d; 2: all modes)")
     a = p.parse_args()
     if a.what == "seed":
-        seed(a.meshes.split(","))
+        seed(a.meshes.split(","), a.min_wavelength)
     elif a.what == "picard":
         picard([int(v) for v in a.cells.split(",")], a.dt)
     elif a.what == "jacobian":
