@@ -244,15 +244,12 @@ def test_outputs_of_a_box_run(outdir):
         written = {p.name for p in plot_run(outdir)}
         assert {"snapshots.png", "snapshots_xy.png", "profiles.png"} <= written
     comm.Barrier()
-    cfg["numerics"]["t_end"] = 3.0
+    # the checkpoint is written past t = 1 (not at t_end): resumed to the same t_end = 2, the
+    # run continues from it (not from t = 0) on the first run's steps to its last row
     resumed = simulate(load_config(copy.deepcopy(cfg)), outdir, comm=comm, progress=False,
                        prefix="boxres_", resume=True)
-    assert resumed.rows[-1]["t"] == pytest.approx(3.0)
-    # it continued from the checkpoint (written past t = 1, not at t_end = 2), not from t = 0,
-    # and ends where the uninterrupted run to t = 3 ends
-    assert resumed.rows[0]["t"] >= 1.0
-    full = _run(cfg, "boxfull_", comm)
-    a, b = full.rows[-1], resumed.rows[-1]
+    assert 1.0 <= resumed.rows[0]["t"] and resumed.rows[-1]["t"] == pytest.approx(2.0)
+    a, b = first.rows[-1], resumed.rows[-1]
     assert b["steps"] == a["steps"]
     for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "ke_kx0", "ke_kx_nonzero",
                 "mean_f_light"):
