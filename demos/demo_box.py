@@ -28,7 +28,7 @@
 # ## Set-up
 #
 # The full run is the coarse box of `demos/configs/box_binary_r2_25deg_light_near_base.toml`
-# (20 × 24 × 20 d, 2 d cells) to t = 500: 18 minutes on 2 ranks,
+# (20 × 24 × 20 d, 2 d cells) to t = 500: 13 minutes on 2 ranks (quiet machine),
 #
 #     .venv/bin/mpiexec -n 2 .venv/bin/python demos/demo_box.py
 #
