@@ -168,6 +168,15 @@ def initial_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
     return np.interp(y / h, yc / yc[-1], vc)
 
 
+def _too_short(period: float, m: np.ndarray, min_wavelength: float) -> np.ndarray:
+    """Modes m > 0 of wavelength period / m < min_wavelength (none at the default 2 d, which
+    keeps the random draw as it is)."""
+    m = np.asarray(m)
+    if min_wavelength <= 2.0:
+        return np.zeros(m.shape, dtype=bool)
+    return (m > 0) & (period < (min_wavelength - 1e-9) * m)
+
+
 def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     """eta(z) in d, by which the layered initial profile is displaced: f(y, z) = f_0(y - eta(z)).
 
@@ -201,9 +210,8 @@ def interface_displacement(cfg: Config, z: np.ndarray) -> np.ndarray:
     k = (math.pi if walls else 2 * math.pi) * m[:, None] / W
     eta = lambda s: (amp[:, None] * np.cos(k * s + (0.0 if walls else phase[:, None])))
     scale = np.abs(eta(np.linspace(0.0, W, 4001)).sum(axis=0)).max()
-    if p["min_wavelength"] > 2.0:
-        wavelength = (2.0 if walls else 1.0) * W / m  # the wall modes: m half-wavelengths in W
-        amp[wavelength < p["min_wavelength"] - 1e-9] = 0.0  # after the scale: the rest keep theirs
+    # after the scale, so that the rest keep their amplitudes (walls: m half-wavelengths in W)
+    amp[_too_short((2.0 if walls else 1.0) * W, m, p["min_wavelength"])] = 0.0
     return A * eta(z - p["shift"]).sum(axis=0) / scale
 
 
@@ -231,10 +239,8 @@ def interface_displacement_xz(cfg: Config, x: np.ndarray, z: np.ndarray) -> np.n
     kx, kz = 2 * math.pi * mx[keep] / L, 2 * math.pi * mz[keep] / W
     rng = np.random.default_rng(p["seed"])
     amp, phase = rng.standard_normal(kx.size), rng.uniform(0, 2 * math.pi, kx.size)
-    lam, m_k, n_k = p["min_wavelength"] - 1e-9, mx[keep], np.abs(mz[keep])
-    short = ((m_k > 0) & (L / np.maximum(m_k, 1) < lam)) | ((n_k > 0) & (W / np.maximum(n_k, 1)
-                                                                        < lam))
-    short &= p["min_wavelength"] > 2.0  # the default keeps the draw as it is
+    lam = p["min_wavelength"]
+    short = _too_short(L, mx[keep], lam) | _too_short(W, np.abs(mz[keep]), lam)
 
     def eta(xs: np.ndarray, zs: np.ndarray) -> np.ndarray:
         """The mode sum at the points, a chunk of modes at a time (memory O(points))."""

@@ -1,7 +1,8 @@
 """Pointwise check of the granular closures of the cross-section and of the box
 (``CrossSectionModel.closures_of``, :class:`feseg.mixture_flow.GranularMixture`) against an
-independent NumPy evaluation of the DOCUMENTED model (docs/model-2d.md, docs/numerics-1d.md,
-../shared/notes/model.md: the paper's equations), written without feseg's rheology functions.
+independent NumPy evaluation of the DOCUMENTED model (docs/model-2d.md, docs/numerics-1d.md and
+the paper's equations, Kumawat, Sahu & Tripathi, arXiv:2407.13412), written without feseg's
+rheology functions.
 
 The manufactured-solution tests take their source from the model's own residual, so they cannot
 see a wrong stress tensor; the column tests see only simple shear. Here a polynomial state with
