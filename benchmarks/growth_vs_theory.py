@@ -58,6 +58,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 from mpi4py import MPI
@@ -65,6 +66,10 @@ from mpi4py import MPI
 import numpy as np
 
 from feseg.params import Config, load_config
+
+if TYPE_CHECKING:
+    from feseg.cross_section import CrossSectionModel
+    from feseg.linear_stability import FourierStability, Mode
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "demos" / "configs" / "section_binary_r2_25deg_light_near_base.toml"
@@ -171,22 +176,25 @@ def _by_y(y_from: np.ndarray, y_to: np.ndarray) -> np.ndarray:
     return idx
 
 
-def eigen_seeded_model(c: Case) -> tuple[type, float]:
-    """A :class:`CrossSectionModel` subclass whose initial state at t0 = ``c.t0`` is the column
-    state w0(y) at t0 (u = (u_x, 0, 0), p = P, f; h(t0)) plus the rightmost eigenmode of the
-    frozen-time problem at lam = ``c.wavelength``:
+def _pick(space: object, comp: int | None) -> object:
+    """Component ``comp`` of a (sub)space; the space itself if it has no components
+    (the binary's f element of shape (1,))."""
+    return space if comp is None or space.num_sub_spaces == 0 else space.sub(comp)
 
-        w(y, z, t0) = w0(y) + eps [w_c(y) cos kz + w_s(y) sin kz],   k = 2 pi / lam,
 
-    scaled so that max |f part| = ``c.amplitude``. The start-up transient from rest is then not
-    in the 2D run, and neither are the other (slowly decaying) modes a displaced interface
-    projects onto."""
-    from feseg.cross_section import CrossSectionModel
+def _one_d(space: object, sub: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """(y of the dofs, dof indices) of a (sub)space of the 1D spaces."""
+    V, idx = _pick(space, sub).collapse()
+    return V.tabulate_dof_coordinates()[:, 0], np.asarray(idx).ravel()
+
+
+def _column_theory(c: Case) -> tuple[FourierStability, float]:
+    """The frozen-time linear theory about the column state w0 at t0 = ``c.t0`` (the demo
+    config's column on ``c.ny`` cells, steps capped at ``c.dt_max``), and h(t0)."""
     from feseg.linear_stability import FourierStability
     from feseg.stability_scan import (
         column_config,
         column_evolution,
-        rightmost,
         set_base_from_column,
         state_at,
     )
@@ -199,23 +207,80 @@ def eigen_seeded_model(c: Case) -> tuple[type, float]:
     stab = FourierStability(column_config(base_cfg, c.t0), col.msh, col.k,
                             prefix=f"gvt_seed_lsa_{c.ny}_")
     set_base_from_column(stab, col)
-    sig = rightmost(stab, c.wavelength, 0.5)
-    mode = stab.growth_rates(c.wavelength, target=sig.real + 1e-4, nev=2)[0]
-    k = 2.0 * math.pi / c.wavelength
+    return stab, h0
+
+
+def _rightmost_mode(stab: FourierStability, lam: float) -> tuple[complex, Mode]:
+    """(sigma, eigenpair) of the rightmost eigenvalue at wavelength ``lam``, the pair from a
+    shift just right of sigma."""
+    from feseg.stability_scan import rightmost
+
+    sig = rightmost(stab, lam, 0.5)
+    mode = stab.growth_rates(lam, target=sig.real + 1e-4, nev=2)[0]
+    return sig, mode
+
+
+def _seed_scale(stab: FourierStability, mode: Mode, amplitude: float) -> float:
+    """eps = amplitude / max |f part of the mode| (over its cos and sin parts)."""
     np1 = stab.n_parts
+    fpart = [mode.vector[_one_d(stab.V.sub(p), 0)[1]] for p in (2, np1 + 2)]
+    return amplitude / max(np.abs(v).max() for v in fpart)
 
-    def pick(space: object, comp: int | None) -> object:
-        """Component ``comp`` of a (sub)space; the space itself if it has no components
-        (the binary's f element of shape (1,))."""
-        return space if comp is None or space.num_sub_spaces == 0 else space.sub(comp)
 
-    def one_d(space: object, sub: int | None) -> tuple[np.ndarray, np.ndarray]:
-        """(y of the dofs, dof indices) of a (sub)space of the 1D spaces."""
-        V, idx = pick(space, sub).collapse()
-        return V.tabulate_dof_coordinates()[:, 0], np.asarray(idx).ravel()
+def _frozen_base_force(model: CrossSectionModel, tests: tuple) -> object:
+    """-R(w0; v) with u_t = f_t = 0 (the same SUPG rate and cell size as the step's residual,
+    so R(w0) - R(w0) = 0 exactly); creates ``model.w_base``, the w0 it is evaluated at."""
+    import ufl
+    from dolfinx import fem
 
-    fpart = [mode.vector[one_d(stab.V.sub(p), 0)[1]] for p in (2, np1 + 2)]
-    eps = c.amplitude / max(np.abs(v).max() for v in fpart)
+    from feseg.mixture_flow import Tests
+
+    model.w_base = fem.Function(model.W)
+    cl = model.closures(model.w_base)
+    w_u, q, *rest = tests
+    w_f = [rest[0][i] for i in range(model.N - 1)] if model.N > 1 else []
+    tj = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
+    zero = ufl.as_vector([0.0, 0.0, 0.0])
+    rate = 2.0 * model.alpha[0] if model.stabilised else None
+    return -model.physics.residual(cl, zero, [0.0] * (model.N - 1), tj, model.dx,
+                                   supg_rate=rate,
+                                   cell_size=ufl.CellDiameter(model.msh) / model.k)
+
+
+def _set_seeded_state(model: CrossSectionModel, stab: FourierStability, mode: Mode, eps: float,
+                      k: float, h0: float, frozen: bool) -> float:
+    """w = w0(y) + eps (w_c(y) cos kz + w_s(y) sin kz) at h(t0), by matching the 2D dofs' y to
+    the 1D dofs' per part and component (and w_base = w0 if ``frozen``); returns h(t0)."""
+    np1 = stab.n_parts
+    model.set_height(h0)
+    arr = model.w.x.array
+    arr[:] = 0.0
+    barr = model.w_base.x.array if frozen else np.zeros_like(arr)
+    parts = [(0, j) for j in range(3)] + [(1, None)] + \
+        [(2, j) for j in range(model.N - 1)]
+    for part, comp in parts:
+        V2, i2 = _pick(model.W.sub(part), comp).collapse()
+        X = V2.tabulate_dof_coordinates()
+        y, z = X[:, 0], X[:, 1]
+        bsub = stab.B.sub(part)
+        yb, ib = _one_d(bsub, comp)
+        yc, ic = _one_d(stab.V.sub(part), comp)
+        ys, is_ = _one_d(stab.V.sub(np1 + part), comp)
+        base = stab.base.x.array[ib[_by_y(yb, y)]]
+        val = base + eps * (mode.vector[ic[_by_y(yc, y)]] * np.cos(k * z)
+                            + mode.vector[is_[_by_y(ys, y)]] * np.sin(k * z))
+        arr[np.asarray(i2).ravel()] = val
+        barr[np.asarray(i2).ravel()] = base
+    model.w.x.scatter_forward()
+    return h0
+
+
+def _seeded_class(c: Case, stab: FourierStability, mode: Mode, eps: float, h0: float) -> type:
+    """The :class:`CrossSectionModel` subclass started from the column state plus eps x
+    ``mode`` at h0 (see :func:`eigen_seeded_model`)."""
+    from feseg.cross_section import CrossSectionModel
+
+    k = 2.0 * math.pi / c.wavelength
 
     class Seeded(CrossSectionModel):
         """The cross-section started from the column state and its eigenmode (above); with
@@ -230,49 +295,30 @@ def eigen_seeded_model(c: Case) -> tuple[type, float]:
                              source=self._frozen_force if c.frozen else None)
 
         def _frozen_force(self, model: CrossSectionModel, tests: tuple) -> object:
-            """-R(w0; v) with u_t = f_t = 0 (the same SUPG rate and cell size as the step's
-            residual, so R(w0) - R(w0) = 0 exactly)."""
-            import ufl
-            from dolfinx import fem
-
-            from feseg.mixture_flow import Tests
-
-            model.w_base = fem.Function(model.W)
-            cl = model.closures(model.w_base)
-            w_u, q, *rest = tests
-            w_f = [rest[0][i] for i in range(model.N - 1)] if model.N > 1 else []
-            tj = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
-            zero = ufl.as_vector([0.0, 0.0, 0.0])
-            rate = 2.0 * model.alpha[0] if model.stabilised else None
-            return -model.physics.residual(cl, zero, [0.0] * (model.N - 1), tj, model.dx,
-                                           supg_rate=rate,
-                                           cell_size=ufl.CellDiameter(model.msh) / model.k)
+            """-R(w0; v) with u_t = f_t = 0 (:func:`_frozen_base_force`)."""
+            return _frozen_base_force(model, tests)
 
         def set_initial_state(self, cfg: Config) -> float:
             """w0(y) + eps (w_c(y) cos kz + w_s(y) sin kz) at h(t0); returns h(t0)."""
-            self.set_height(h0)
-            arr = self.w.x.array
-            arr[:] = 0.0
-            barr = self.w_base.x.array if c.frozen else np.zeros_like(arr)
-            parts = [(0, j) for j in range(3)] + [(1, None)] + \
-                [(2, j) for j in range(self.N - 1)]
-            for part, comp in parts:
-                V2, i2 = pick(self.W.sub(part), comp).collapse()
-                X = V2.tabulate_dof_coordinates()
-                y, z = X[:, 0], X[:, 1]
-                bsub = stab.B.sub(part)
-                yb, ib = one_d(bsub, comp)
-                yc, ic = one_d(stab.V.sub(part), comp)
-                ys, is_ = one_d(stab.V.sub(np1 + part), comp)
-                base = stab.base.x.array[ib[_by_y(yb, y)]]
-                val = base + eps * (mode.vector[ic[_by_y(yc, y)]] * np.cos(k * z)
-                                    + mode.vector[is_[_by_y(ys, y)]] * np.sin(k * z))
-                arr[np.asarray(i2).ravel()] = val
-                barr[np.asarray(i2).ravel()] = base
-            self.w.x.scatter_forward()
-            return h0
+            return _set_seeded_state(self, stab, mode, eps, k, h0, c.frozen)
 
-    return Seeded, sig.real
+    return Seeded
+
+
+def eigen_seeded_model(c: Case) -> tuple[type, float]:
+    """A :class:`CrossSectionModel` subclass whose initial state at t0 = ``c.t0`` is the column
+    state w0(y) at t0 (u = (u_x, 0, 0), p = P, f; h(t0)) plus the rightmost eigenmode of the
+    frozen-time problem at lam = ``c.wavelength``:
+
+        w(y, z, t0) = w0(y) + eps [w_c(y) cos kz + w_s(y) sin kz],   k = 2 pi / lam,
+
+    scaled so that max |f part| = ``c.amplitude``. The start-up transient from rest is then not
+    in the 2D run, and neither are the other (slowly decaying) modes a displaced interface
+    projects onto."""
+    stab, h0 = _column_theory(c)
+    sig, mode = _rightmost_mode(stab, c.wavelength)
+    eps = _seed_scale(stab, mode, c.amplitude)
+    return _seeded_class(c, stab, mode, eps, h0), sig.real
 
 
 def run_case(c: Case, out: Path = RUNS) -> Path:

@@ -29,10 +29,15 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmarks.instrument import recorded_run
+from benchmarks.instrument import RecordedRun, recorded_run
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from numpy.lib.npyio import NpzFile
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -116,49 +121,65 @@ def _fixed_row(run, integ: str, t0: float, dt: float, ref) -> dict:
     return row
 
 
-def study_fixed_dt(cells: int = 50) -> list[dict]:
-    """Raw fixed-dt runs for BDF1/BDF2 over dt, from rest and restarted at later times t0
-    from the adaptive solution; and the dt the adaptive controller takes."""
-    import shutil
-    import tempfile
+Trace = tuple[np.ndarray, np.ndarray, np.ndarray]  # (t, y_com,L/h, min f) at accepted steps
 
-    from benchmarks.instrument import restart_with_fixed_dt
 
-    ref = np.load(REF_PATH)
-    base = {"numerics.cells": cells, "output.every": 10.0}
-    # the adaptive controller (default tolerance 1e-3, and a loose 1e-2)
-    adaptive, rows = {}, []
+def _adaptive_runs(base: dict) -> dict[tuple[str, float], RecordedRun]:
+    """The adaptive controller, BDF1 and BDF2, at the default tolerance 1e-3 and a loose 1e-2
+    (v_rtol = f_atol = tol)."""
+    adaptive = {}
     for integ in ("bdf1", "bdf2"):
         for tol in (1e-2, 1e-3):
             run = recorded_run({**base, "numerics.integrator": integ, "numerics.v_rtol": tol,
                                 "numerics.f_atol": tol}, prefix=f"ad_{integ}_{tol:g}_")
             adaptive[(integ, tol)] = run
-    t_ad = adaptive[("bdf2", 1e-3)].accepted_array("t_new")
+    return adaptive
+
+
+def _checkpoint(base: dict, t_ad: np.ndarray, t0: float, tmp: Path) -> Path:
+    """Checkpoint of the adaptive BDF2 run (accepted times ``t_ad``) at its first step t >= t0."""
+    n_steps = int(np.argmax(t_ad >= t0)) + 1
+    d0 = tmp / f"ck{t0:g}"
+    recorded_run({**base, "output.checkpoint_every": t0,
+                  "output.checkpoint_wall_s": 0.0}, scalars=False,
+                 outdir=d0, stop_after_steps=n_steps, prefix=f"ck{t0:g}_")
+    return d0 / "checkpoint.h5"
+
+
+def _fixed_dt_run(base: dict, integ: str, dt: float, t0: float, ck: Path | None,
+                  tmp: Path) -> RecordedRun:
+    """One raw (RAW) fixed-dt run: from rest if ``ck`` is None, else from a copy of the
+    checkpoint ``ck`` made to restart like a fresh start with step dt."""
+    import shutil
+
+    from benchmarks.instrument import restart_with_fixed_dt
+
+    over = {**base, **RAW, "numerics.integrator": integ,
+            "numerics.adaptive": False, "numerics.dt": dt,
+            "numerics.dt_max": max(dt, 200.0),
+            "output.checkpoint_every": 1e9}
+    pre = f"fx_{t0:g}_{integ}_{dt:g}_"
+    if ck is None:
+        return recorded_run(over, prefix=pre)
+    d1 = tmp / f"r{t0:g}_{integ}_{dt:g}"
+    shutil.copytree(ck.parent, d1)
+    restart_with_fixed_dt(d1 / "checkpoint.h5", dt, over)
+    return recorded_run(over, outdir=d1, resume=True, prefix=pre)
+
+
+def _fixed_dt_sweep(base: dict, t_ad: np.ndarray,
+                    ref: NpzFile) -> tuple[list[dict], dict[tuple[str, float], Trace]]:
+    """All raw fixed-dt runs, t0 in RESTART_TIMES x (BDF1, BDF2) x dt in FIXED_DTS, each row
+    printed as it comes; and the traces of the completed runs from rest (t0 = 0)."""
+    import tempfile
+
     traces, table = {}, []
     with tempfile.TemporaryDirectory() as tmp:
         for t0 in RESTART_TIMES:
-            ck = None
-            if t0 > 0:  # checkpoint of the adaptive BDF2 run at the first step t >= t0
-                n_steps = int(np.argmax(t_ad >= t0)) + 1
-                d0 = Path(tmp) / f"ck{t0:g}"
-                recorded_run({**base, "output.checkpoint_every": t0,
-                              "output.checkpoint_wall_s": 0.0}, scalars=False,
-                             outdir=d0, stop_after_steps=n_steps, prefix=f"ck{t0:g}_")
-                ck = d0 / "checkpoint.h5"
+            ck = _checkpoint(base, t_ad, t0, Path(tmp)) if t0 > 0 else None
             for integ in ("bdf1", "bdf2"):
                 for dt in FIXED_DTS:
-                    over = {**base, **RAW, "numerics.integrator": integ,
-                            "numerics.adaptive": False, "numerics.dt": dt,
-                            "numerics.dt_max": max(dt, 200.0),
-                            "output.checkpoint_every": 1e9}
-                    pre = f"fx_{t0:g}_{integ}_{dt:g}_"
-                    if ck is None:
-                        run = recorded_run(over, prefix=pre)
-                    else:
-                        d1 = Path(tmp) / f"r{t0:g}_{integ}_{dt:g}"
-                        shutil.copytree(ck.parent, d1)
-                        restart_with_fixed_dt(d1 / "checkpoint.h5", dt, over)
-                        run = recorded_run(over, outdir=d1, resume=True, prefix=pre)
+                    run = _fixed_dt_run(base, integ, dt, t0, ck, Path(tmp))
                     row = _fixed_row(run, integ, t0, dt, ref)
                     table.append(row)
                     print(row, flush=True)
@@ -167,48 +188,68 @@ def study_fixed_dt(cells: int = 50) -> list[dict]:
                         traces[(integ, dt)] = (run.accepted_array("t_new"),
                                                np.array([a.ycom["light"] / a.h for a in acc]),
                                                run.accepted_array("fmin"))
-    # D*(t0): the largest dt that, with every smaller dt, stays bounded and monotone
+    return table, traces
+
+
+def _fixed_dt_result(table: list[dict], integ: str, t0: float, dt: float) -> dict:
+    """The row of ``table`` for (integrator, t0, dt)."""
+    return next(r for r in table if r["integrator"] == integ and r["t0"] == t0
+                and r["dt"] == dt)
+
+
+def _critical_dt(table: list[dict]) -> dict[tuple[str, float], float]:
+    """D*(t0): the largest dt that, with every smaller dt, stays bounded and monotone (nan if
+    the smallest does not), per integrator and restart time."""
     crit = {}
     for integ in ("bdf1", "bdf2"):
         for t0 in RESTART_TIMES:
             best = math.nan
             for dt in FIXED_DTS:
-                r = next(r for r in table if r["integrator"] == integ and r["t0"] == t0
-                         and r["dt"] == dt)
+                r = _fixed_dt_result(table, integ, t0, dt)
                 if not (r["bounded"] and r["monotone"]):
                     break
                 best = dt
             crit[(integ, t0)] = best
-    for (integ, tol), run in adaptive.items():
-        t, dt = run.accepted_array("t_new"), run.accepted_array("dt")
-        t_prev = t - dt
-        # the limit that applies to a step starting at t_prev: D* of the latest t0 <= t_prev
-        lim = np.array([crit[(integ, max(t0 for t0 in RESTART_TIMES if t0 <= tp))]
-                        for tp in t_prev])
-        mono, _ = monotone_light(run)
-        rows.append({"integrator": integ, "tolerance": tol, "steps": len(t),
-                     "rejected": sum(1 for a in run.attempts if not a.accepted),
-                     "bounds_rejections": sum(1 for a in run.attempts if not a.accepted
-                                              and (a.fmin < -TOL_F or a.fmax > 1 + TOL_F)),
-                     "dt_max_taken": float(dt.max()),
-                     "dt_max_before_250": float(dt[t - dt < 250.0].max()),
-                     "max_dt_over_limit": float(np.max(dt / lim)),
-                     "f_min": min(a.fmin for a in run.accepted),
-                     "f_max": max(a.fmax for a in run.accepted), "monotone": mono})
-        print(rows[-1], flush=True)
-    crit_rows = [{"integrator": integ, "t0": t0, "largest_safe_dt": crit[(integ, t0)],
-                  "first_failure": next(
-                      (f"dt {r['dt']:g}: " + ("not completed" if not r["completed"] else
-                                              "f out of bounds" if not r["bounded"]
-                                              else "y_com not monotone")
-                       for r in table if r["integrator"] == integ and r["t0"] == t0
-                       and not (r["bounded"] and r["monotone"])), "none")}
-                 for integ in ("bdf1", "bdf2") for t0 in RESTART_TIMES]
-    _write("fixed_dt", table)
-    _write("fixed_dt_limits", crit_rows)
-    _write("fixed_dt_adaptive", rows)
-    plt = _plt()
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(16, 4.4), constrained_layout=True)
+    return crit
+
+
+def _adaptive_row(run: RecordedRun, integ: str, tol: float,
+                  crit: dict[tuple[str, float], float]) -> dict:
+    """The adaptive run's steps, rejections and bounds, and its largest dt / D*(t0) ratio, with
+    the D* of the latest restart time t0 <= the step's start t - dt."""
+    t, dt = run.accepted_array("t_new"), run.accepted_array("dt")
+    t_prev = t - dt
+    # the limit that applies to a step starting at t_prev: D* of the latest t0 <= t_prev
+    lim = np.array([crit[(integ, max(t0 for t0 in RESTART_TIMES if t0 <= tp))]
+                    for tp in t_prev])
+    mono, _ = monotone_light(run)
+    return {"integrator": integ, "tolerance": tol, "steps": len(t),
+            "rejected": sum(1 for a in run.attempts if not a.accepted),
+            "bounds_rejections": sum(1 for a in run.attempts if not a.accepted
+                                     and (a.fmin < -TOL_F or a.fmax > 1 + TOL_F)),
+            "dt_max_taken": float(dt.max()),
+            "dt_max_before_250": float(dt[t - dt < 250.0].max()),
+            "max_dt_over_limit": float(np.max(dt / lim)),
+            "f_min": min(a.fmin for a in run.accepted),
+            "f_max": max(a.fmax for a in run.accepted), "monotone": mono}
+
+
+def _limit_rows(table: list[dict], crit: dict[tuple[str, float], float]) -> list[dict]:
+    """Per integrator and t0: D*(t0) and the first dt (ascending) that fails, and why."""
+    return [{"integrator": integ, "t0": t0, "largest_safe_dt": crit[(integ, t0)],
+             "first_failure": next(
+                 (f"dt {r['dt']:g}: " + ("not completed" if not r["completed"] else
+                                         "f out of bounds" if not r["bounded"]
+                                         else "y_com not monotone")
+                  for r in table if r["integrator"] == integ and r["t0"] == t0
+                  and not (r["bounded"] and r["monotone"])), "none")}
+            for integ in ("bdf1", "bdf2") for t0 in RESTART_TIMES]
+
+
+def _plot_fixed_dt_traces(a1: Axes, a2: Axes, ref: NpzFile,
+                          traces: dict[tuple[str, float], Trace], cells: int) -> None:
+    """Panels 1-2: y_com,L/h and min f at the accepted steps of the raw runs from rest with
+    dt = 25, 100, 200 (and the reference's y_com,L/h)."""
     tr = ref["t"]
     a1.plot(tr, ref["ycom_light"] / ref["h"], "k-", lw=2.5, alpha=0.35,
             label="reference (P2, 1600 cells)")
@@ -229,6 +270,11 @@ def study_fixed_dt(cells: int = 50) -> list[dict]:
     a2.set_ylabel(r"min over nodes and species of $f$ at accepted steps")
     a2.legend(fontsize=7)
     a2.set_title("undershoot below f = 0")
+
+
+def _plot_dt_limits(a3: Axes, adaptive: dict[tuple[str, float], RecordedRun],
+                    crit: dict[tuple[str, float], float]) -> None:
+    """Panel 3: the adaptive runs' dt against the largest safe fixed dt D*(t0) (stairs)."""
     for integ, c in (("bdf1", "tab:blue"), ("bdf2", "tab:red")):
         edges = [*RESTART_TIMES, 6000.0]
         lim = [crit[(integ, t0)] for t0 in RESTART_TIMES]
@@ -245,9 +291,23 @@ def study_fixed_dt(cells: int = 50) -> list[dict]:
     a3.set_ylabel("dt")
     a3.legend(fontsize=7)
     a3.set_title("adaptive dt against the fixed-dt limit")
+
+
+def _plot_fixed_dt(ref: NpzFile, traces: dict[tuple[str, float], Trace],
+                   adaptive: dict[tuple[str, float], RecordedRun],
+                   crit: dict[tuple[str, float], float], cells: int) -> None:
+    """The three-panel figure FIGS/fixed_dt.png."""
+    plt = _plt()
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(16, 4.4), constrained_layout=True)
+    _plot_fixed_dt_traces(a1, a2, ref, traces, cells)
+    _plot_dt_limits(a3, adaptive, crit)
     FIGS.mkdir(parents=True, exist_ok=True)
     fig.savefig(FIGS / "fixed_dt.png", dpi=75)
     plt.close(fig)
+
+
+def _print_fixed_dt_tables(crit_rows: list[dict], table: list[dict], rows: list[dict]) -> None:
+    """The Markdown tables: the limits D*(t0), the runs from rest, the adaptive runs."""
     print(_markdown(crit_rows, ["integrator", "t0", "largest_safe_dt", "first_failure"]))
     print(_markdown([r for r in table if r["t0"] == 0.0],
                     ["integrator", "dt", "completed", "steps", "f_min", "f_max", "t_worst",
@@ -255,6 +315,28 @@ def study_fixed_dt(cells: int = 50) -> list[dict]:
     print(_markdown(rows, ["integrator", "tolerance", "steps", "rejected", "bounds_rejections",
                            "dt_max_before_250", "dt_max_taken",
                            "max_dt_over_limit", "f_min", "f_max", "monotone"]))
+
+
+def study_fixed_dt(cells: int = 50) -> list[dict]:
+    """Raw fixed-dt runs for BDF1/BDF2 over dt, from rest and restarted at later times t0
+    from the adaptive solution; and the dt the adaptive controller takes."""
+    ref = np.load(REF_PATH)
+    base = {"numerics.cells": cells, "output.every": 10.0}
+    # the adaptive controller (default tolerance 1e-3, and a loose 1e-2)
+    adaptive = _adaptive_runs(base)
+    t_ad = adaptive[("bdf2", 1e-3)].accepted_array("t_new")
+    table, traces = _fixed_dt_sweep(base, t_ad, ref)
+    crit = _critical_dt(table)
+    rows = []
+    for (integ, tol), run in adaptive.items():
+        rows.append(_adaptive_row(run, integ, tol, crit))
+        print(rows[-1], flush=True)
+    crit_rows = _limit_rows(table, crit)
+    _write("fixed_dt", table)
+    _write("fixed_dt_limits", crit_rows)
+    _write("fixed_dt_adaptive", rows)
+    _plot_fixed_dt(ref, traces, adaptive, crit, cells)
+    _print_fixed_dt_tables(crit_rows, table, rows)
     return table
 
 

@@ -142,7 +142,7 @@ def config(case: str, cells: int, *, interface_width: float | None = None,
                      "v_rtol": 1e-3, "bounds_tolerance": 0.5,
                      "jacobian_lag": jacobian_lag, "jacobian_lag_persists": jacobian_lag > 1},
         "output": {"every": every or t_ref / 400, "profile_times": [], "xdmf_every": 1e9,
-                   "checkpoint_every": 1e9, "progress_every_s": 0.0},
+                   "checkpoint_every": 1e9, "progress_every_s": 30.0},
     })
 
 
@@ -193,9 +193,11 @@ def run_case(case: str, cells: int, *, comm: MPI.Comm = MPI.COMM_WORLD,
              gravity: float = GRAVITY, interface_width: float | None = None,
              f_atol: float = 1e-3, t_end: float | None = None, jacobian_lag: int = 5,
              bounded: bool = True, diffusivity: float = 0.0,
-             stabilisation: str = "supg", series: Path | None = None) -> dict:
+             stabilisation: str = "supg", series: Path | None = None,
+             progress: bool = False) -> dict:
     """One run: the measured numbers, their errors against the published ones, and the cost.
-    ``series``: also write the (t, v_rms, f_min, f_max) rows to this CSV."""
+    ``series``: also write the (t, v_rms, f_min, f_max) rows to this CSV; ``progress``: a
+    progress line on stderr every 30 s of wall time."""
     cfg = config(case, cells, interface_width=interface_width, f_atol=f_atol, t_end=t_end,
                  jacobian_lag=jacobian_lag, stabilisation=stabilisation)
     model = functools.partial(CrossSectionModel, physics=physics(case, gravity, bounded,
@@ -208,7 +210,7 @@ def run_case(case: str, cells: int, *, comm: MPI.Comm = MPI.COMM_WORLD,
                  "inertia_Re": inertia_number(case, gravity)}
     t0 = time.perf_counter()
     try:
-        res = simulate(cfg, None, comm=comm, progress=False, model_class=model,
+        res = simulate(cfg, None, comm=comm, progress=progress, model_class=model,
                        prefix=f"vk{case}_{cells}_")
     except SimulationError as e:
         row.update(status=f"failed: {e}", wall_s=time.perf_counter() - t0)
@@ -265,6 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stabilisation", default="supg",
                     help="numerics.stabilisation: supg, none or entropy-viscosity")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ap.add_argument("--fresh", action="store_true", help="overwrite the CSV instead of appending")
     args = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -281,7 +284,8 @@ def main(argv: list[str] | None = None) -> int:
             row = run_case(case, n, comm=comm, gravity=args.gravity,
                            interface_width=args.interface_width, f_atol=args.f_atol,
                            jacobian_lag=args.jacobian_lag, t_end=args.t_end,
-                           diffusivity=args.diffusivity, stabilisation=args.stabilisation)
+                           diffusivity=args.diffusivity, stabilisation=args.stabilisation,
+                           progress=not args.quiet)
             row.update(command=command.strip(), machine=_machine())
             rows.append(row)
             if comm.rank == 0:

@@ -10,7 +10,9 @@ Three observables, each against the finest run (``ref``):
   demo: ln A is straight there to 1 %, docs/instability-2d.md);
 * ``ycom_light@450``, ``ycom_heavy@450``: the centres of mass at t = 450 (d; the 72 x 60
   reference run stops at t = 464, when f leaves [0, 1] by 5e-3 under the lid);
-* ``t_cross``: the time at which y_com,light - y_com,heavy changes sign (linear interpolation).
+* ``t_cross``: the time at which y_com,light - y_com,heavy goes from negative to non-negative
+  (linear interpolation, :func:`feseg.timeseries.crossing`; inf if never: the rows written
+  before that function was used here say nan).
 
 Cost is the feseg-reported solve time (``run_summary.json``: ``solve_s``) and, apart, the set-up
 with JIT (``setup_jit_s``) and the whole-process wall time. The sweep varies one thing at a time
@@ -52,6 +54,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from feseg.timeseries import crossing
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "demos/configs/section_binary_r2_25deg_light_near_base.toml"
@@ -110,16 +114,6 @@ def command(name: str, ranks: int) -> list[str]:
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks), *cmd]
     return cmd
-
-
-def crossing(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """First t where a - b changes sign from negative to positive (linear in between)."""
-    d = a - b
-    idx = np.nonzero((d[:-1] < 0) & (d[1:] >= 0))[0]
-    if idx.size == 0:
-        return float("nan")
-    i = idx[0]
-    return float(t[i] - d[i] * (t[i + 1] - t[i]) / (d[i + 1] - d[i]))
 
 
 def observables(outdir: Path) -> dict[str, float]:

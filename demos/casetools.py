@@ -47,6 +47,7 @@ from feseg.plotting import (
     velocity_peak,
 )
 from feseg.run import UnstableStratificationWarning, simulate
+from feseg.timeseries import crossing
 
 DEMO_DIR = Path(__file__).resolve().parent
 CONFIGS = DEMO_DIR / "configs"
@@ -200,13 +201,9 @@ class Case:
         return float(w.min()), float(w.max())
 
     def crossing_time(self, a: str, b: str) -> float:
-        """First time y_com(a) - y_com(b) changes sign (linear interpolation); inf if never."""
-        d = self.cols[f"ycom_{a}"] - self.cols[f"ycom_{b}"]
-        k = np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1]))
-        if k.size == 0:
-            return math.inf
-        j = int(k[0])
-        return float(self.t[j] - d[j] * (self.t[j + 1] - self.t[j]) / (d[j + 1] - d[j]))
+        """First time y_com(a) - y_com(b) goes from negative to non-negative, i.e. species a,
+        started below b, reaches it (:func:`feseg.timeseries.crossing`); inf if never."""
+        return crossing(self.t, self.cols[f"ycom_{a}"], self.cols[f"ycom_{b}"])
 
     def metrics(self) -> dict:
         """The numbers the validation page reports for this case."""

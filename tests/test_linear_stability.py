@@ -7,8 +7,11 @@ Exact cases (Newtonian mixtures through the same closures and weak form):
   (1997) box, h_1 = 0.8 over h_2 = 0.2, lambda = 2 x 0.9142: gamma = 0.010940 (case 1a, equal
   viscosities) and 0.047055 (1b, eta_bottom / eta_top = 0.1), in units Delta rho g h / eta_top.
 * Chandrasekhar (1961, ch. X): inertial viscous RT between no-slip walls a distance 1 apart,
-  rho = 1 below 3, g = 1, equal mu; the dispersion relation's root at mu = 0.01, k = pi is
-  n = 1.024601 and at mu = 0.1, k = 2 pi n = 0.603311.
+  rho = 1 below 3, g = 1, equal mu; the root of the dispersion relation,
+  :func:`feseg.rt_theory.chandrasekhar_growth_rate`, at mu = 0.01, k = pi is n = 1.024601 and
+  at mu = 0.1, k = 2 pi n = 0.603311. The function itself is checked against its inviscid
+  (mu -> 0) and Stokes (mu -> infinity, Ramberg) limits and against the plain 8 x 8
+  determinant of the interface and wall conditions.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from dolfinx import mesh
 from feseg.linear_stability import FourierStability
 from feseg.mixture_flow import NewtonianMixture
 from feseg.params import load_config
-from feseg.rt_theory import ramberg_growth_rate
+from feseg.rt_theory import chandrasekhar_growth_rate, ramberg_growth_rate
 from feseg.stability_scan import refine_maximum, scan
 
 RHO = 6.0 / math.pi  # feseg's density of a species of mass ratio 1 (d = 1)
@@ -65,17 +68,81 @@ def test_ramberg_van_keken_1a_and_1b():
     assert errs[1] < 1e-3 and errs[0] / errs[1] > 1.9, errs
 
 
-@pytest.mark.parametrize("mu, k, exact", [(0.01, math.pi, 1.024601),
-                                          (0.1, 2 * math.pi, 0.603311)])
-def test_chandrasekhar_inertial_viscous_rt_between_walls(mu, k, exact):
+@pytest.mark.parametrize("mu, k, quoted", [(0.01, math.pi, 1.024601),
+                                           (0.1, 2 * math.pi, 0.603311)])
+def test_chandrasekhar_inertial_viscous_rt_between_walls(mu, k, quoted):
     """rho = 1 below 3 (times RHO, and mu times RHO: the same nu), walls at 0 and 1, the
-    interface at 0.5. Measured at mu = 0.01, k = pi on 64 / 128 cells: -1.2e-4 / -1.6e-5."""
+    interface at 0.5. Measured at mu = 0.01, k = pi on 64 / 128 cells: -1.2e-4 / -1.5e-5;
+    at mu = 0.1, k = 2 pi on 128: -9.0e-6.
+    ``quoted`` is the root as docs/instability-2d.md gives it, to 6 decimals."""
+    exact = chandrasekhar_growth_rate(k, 1.0, 3.0, mu, mu, 0.5, 0.5)
+    assert exact == pytest.approx(quoted, abs=5e-7)
     st = two_fluids(128, 0.5, 3.0, [mu * RHO], f"ch{int(1 / mu)}_")
     modes = st.growth_rates(2 * math.pi / k, target=3.0)
     # the cos/sin pair: the eigenvalue is double, and real
     assert modes[0].sigma.real == pytest.approx(modes[1].sigma.real, rel=1e-8)
     assert abs(modes[0].sigma.imag) < 1e-8
     assert abs(modes[0].sigma.real / exact - 1) < 1e-4, modes[0].sigma
+
+
+def test_chandrasekhar_growth_rate_inviscid_limit():
+    """mu -> 0: n rises to the inviscid n_0 from below, the deficit 1 - n / n_0 falling as
+    sqrt(mu) (the interface's viscous boundary layer). Measured for the test's column (k = pi):
+    3.695e-3, 1.163e-3, 3.673e-4 at mu = 1e-5, 1e-6, 1e-7, ratios 3.177 and 3.167 against
+    sqrt(10) = 3.162."""
+    k = math.pi
+    n0 = math.sqrt(k * 2.0 / (1.0 / math.tanh(k / 2) + 3.0 / math.tanh(k / 2)))
+    deficit = [1 - chandrasekhar_growth_rate(k, 1.0, 3.0, mu, mu, 0.5, 0.5) / n0
+               for mu in (1e-5, 1e-6, 1e-7)]
+    assert 0 < deficit[2] < deficit[1] < deficit[0], deficit
+    assert deficit[2] < 5e-4, deficit
+    assert deficit[0] / deficit[1] == pytest.approx(math.sqrt(10), rel=0.01), deficit
+    assert deficit[1] / deficit[2] == pytest.approx(math.sqrt(10), rel=0.01), deficit
+
+
+def test_chandrasekhar_growth_rate_stokes_limit():
+    """mu -> infinity: n approaches the inertia-free rate of :func:`ramberg_growth_rate`
+    (dimensional: heights, wavelength, viscosities and (rho_u - rho_l) g as given), the
+    relative gap shrinking as mu^-2 (inertia rho n h^2 / mu ~ mu^-2). Measured, equal mu,
+    k = pi: -3.18e-5, -3.18e-7 at mu = 10, 100; the van Keken 1b box (upper 0.8, lower 0.2,
+    eta_lower / eta_upper = 0.1, Delta rho = 0.01) at eta_upper = 100: -2.3e-9."""
+    gaps = [chandrasekhar_growth_rate(math.pi, 1.0, 3.0, mu, mu, 0.5, 0.5)
+            / ramberg_growth_rate(0.5, 0.5, 2.0, mu, mu, 2.0) - 1 for mu in (10.0, 100.0)]
+    assert -1e-6 < gaps[1] < 0 and gaps[0] / gaps[1] == pytest.approx(100, rel=0.01), gaps
+    lam = 2 * 0.9142
+    n = chandrasekhar_growth_rate(2 * math.pi / lam, 1.0, 1.01, 10.0, 100.0, 0.2, 0.8)
+    assert n == pytest.approx(ramberg_growth_rate(0.8, 0.2, lam, 100.0, 10.0, 0.01), rel=1e-7)
+    with pytest.raises(ValueError, match="no root"):  # n / n_0 ~ 5e-15: below the scan
+        chandrasekhar_growth_rate(math.pi, 1.0, 3.0, 1e13, 1e13, 0.5, 0.5)
+
+
+def _plain_determinant(n, k, rho, mu, h_l, h_u, g=1.0):
+    """The 8 x 8 determinant of the wall and interface conditions in the raw basis cosh kz,
+    sinh kz, cosh qz, sinh qz, z from the interface (fine for moderate q h)."""
+    def rows(j, z):
+        q = math.sqrt(k * k + n * rho[j] / mu[j])
+        return np.array([[p**m * (math.cosh(p * z) if (m + i) % 2 == 0 else math.sinh(p * z))
+                          for p in (k, q) for i in (0, 1)] for m in range(4)])
+    M = np.zeros((8, 8))
+    M[0:2, :4], M[2:4, 4:] = rows(0, -h_l)[:2], rows(1, h_u)[:2]
+    for j, sl, sign in ((0, slice(0, 4), -1.0), (1, slice(4, 8), 1.0)):
+        w, dw, d2w, d3w = rows(j, 0.0)
+        dp = (mu[j] * (d3w - k * k * dw) - rho[j] * n * dw) / k**2
+        M[4:, sl] = sign * np.array([w, dw, mu[j] * (d2w + k * k * w), dp - 2 * mu[j] * dw])
+    M[7, :4] += g * (rho[1] - rho[0]) / n * M[4, :4]  # - (g / n) Delta rho w, w below
+    return np.linalg.det(M)
+
+
+def test_chandrasekhar_growth_rate_solves_the_plain_determinant():
+    """The 4 x 4 of the wall-satisfying solutions (both of its evaluations of them) has the
+    roots of the plain 8 x 8 determinant: unequal densities, viscosities and depths."""
+    from scipy.optimize import brentq
+
+    for k, rho, mu, h_l, h_u in ((2.0, (1.0, 2.5), (0.02, 0.05), 0.3, 0.7),
+                                 (4.0, (0.5, 1.0), (0.05, 0.01), 0.6, 0.4)):
+        n = chandrasekhar_growth_rate(k, *rho, *mu, h_l, h_u)
+        root = brentq(_plain_determinant, 0.99 * n, 1.01 * n, args=(k, rho, mu, h_l, h_u))
+        assert n == pytest.approx(root, rel=1e-10)
 
 
 def _granular(initial: str):

@@ -107,14 +107,19 @@ import argparse
 import itertools
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+if TYPE_CHECKING:
+    from scipy.optimize import OptimizeResult
+
 FloatArray = NDArray[np.float64]
+#: diagnostics of one output time: (h(t), v_avg, y_com (N,), f (N, n)), see _diagnostics
+Record = tuple[float, float, FloatArray, FloatArray]
 
 # Rheology and dilatancy (paper table 1), gravity and diameter scales.
 MU_S: float = float(np.tan(np.radians(20.16)))
@@ -462,6 +467,218 @@ def _diagnostics(
     return h_t, float(v.mean()), ycom, f
 
 
+def _checked_species(
+    density_ratios: ArrayLike, composition: ArrayLike, pressure: str, jacobian: str
+) -> tuple[FloatArray, FloatArray]:
+    """(R_i, composition) as 1D arrays in the user's order, after checking the options.
+
+    Raises ValueError unless both have the same length, the composition sums to 1 and
+    ``pressure`` / ``jacobian`` are known.
+    """
+    ratios_in = np.atleast_1d(np.asarray(density_ratios, dtype=float))
+    comp_in = np.atleast_1d(np.asarray(composition, dtype=float))
+    if ratios_in.shape != comp_in.shape:
+        raise ValueError("density_ratios and composition must have the same length")
+    if not np.isclose(comp_in.sum(), 1.0):
+        raise ValueError("composition must sum to 1")
+    if pressure not in ("lagged", "coupled"):
+        raise ValueError("pressure must be 'lagged' or 'coupled'")
+    if jacobian not in ("coloured", "sparsity"):
+        raise ValueError("jacobian must be 'coloured' or 'sparsity'")
+    return ratios_in, comp_in
+
+
+def _sorted_model(
+    theta_deg: float,
+    ratios_in: FloatArray,
+    cells: int,
+    c: float,
+    b: float,
+    eps: float,
+    p_floor: float,
+    n_fixed_point: int,
+) -> tuple[ChuteModel, NDArray[np.intp], NDArray[np.intp]]:
+    """(model with species heaviest first, lightest last, the implicit one; the permutation
+    user -> internal order; its inverse)."""
+    perm = np.argsort(-ratios_in, kind="stable")
+    inv = np.argsort(perm)
+    model = ChuteModel(
+        theta=float(np.radians(theta_deg)),
+        ratios=ratios_in[perm],
+        n=int(cells),
+        c=c,
+        b=b,
+        eps=eps,
+        p_floor=p_floor,
+        n_fixed_point=n_fixed_point,
+    )
+    return model, perm, inv
+
+
+def _time_grid(
+    t_end: float, h_update_interval: float, output_times: ArrayLike | None
+) -> tuple[FloatArray, FloatArray]:
+    """(interval bounds 0, dt_h, 2 dt_h, ..., t_end; sorted output times in [0, t_end]).
+
+    The output times default to the interval bounds.
+    """
+    n_int = max(1, int(np.ceil(t_end / h_update_interval - 1e-9)))
+    bounds = np.minimum(np.arange(n_int + 1) * h_update_interval, t_end)
+    t_out = bounds.copy() if output_times is None else np.asarray(output_times, dtype=float)
+    t_out = np.unique(t_out[(t_out >= 0.0) & (t_out <= t_end)])
+    return bounds, t_out
+
+
+def _jacobian_options(model: ChuteModel, pressure: str, jacobian: str) -> dict[str, object]:
+    """solve_ivp keywords for the Jacobian: own 3-colour differences (lagged P only) or
+    solve_ivp's ``jac_sparsity`` with the pattern of ``pressure``."""
+    if jacobian == "coloured" and pressure == "lagged":
+        return {"jac": ColouredJacobian(model)}
+    return {"jac_sparsity": model.sparsity(pressure)}
+
+
+def _lagged_mass(
+    col: dict[str, FloatArray], bulk_rate: FloatArray, dy: float, t0: float, extrapolate: bool
+) -> LaggedMass:
+    """Column cell masses of one interval: m(t) = phi rho_mix dy + (t - t0) rate dy, with
+    rate = d(phi rho_mix)/dt of the previous interval (or 0 if not ``extrapolate``)."""
+    return LaggedMass(
+        m0=col["phi"] * col["rho_c"] * dy,
+        rate=bulk_rate * dy if extrapolate else np.zeros(bulk_rate.size),
+        t0=float(t0),
+    )
+
+
+def _integrate_interval(
+    model: ChuteModel,
+    u: FloatArray,
+    span: tuple[float, float],
+    h: float,
+    lag: LaggedMass | None,
+    phi_guess: FloatArray,
+    first_step: float | None,
+    dense: bool,
+    solver_options: dict[str, object],
+) -> OptimizeResult:
+    """One solve_ivp BDF call over ``span`` = (t0, t1) with h (and ``lag``) frozen.
+
+    ``first_step`` (the last accepted step of the previous interval) is capped at t1 - t0;
+    ``solver_options`` holds rtol, atol and the Jacobian keywords.  Raises RuntimeError if
+    the integration fails.
+    """
+    t0, t1 = span
+    sol = solve_ivp(
+        model.rhs,
+        (t0, t1),
+        u,
+        method="BDF",
+        **solver_options,
+        args=(h, lag, phi_guess),
+        dense_output=dense,
+        first_step=None if first_step is None else min(first_step, t1 - t0),
+    )
+    if not sol.success:
+        raise RuntimeError(f"solve_ivp failed on [{t0}, {t1}]: {sol.message}")
+    return sol
+
+
+def _rescale_height(
+    model: ChuteModel,
+    u: FloatArray,
+    h: float,
+    h_min: float,
+    col: dict[str, FloatArray],
+    duration: float,
+) -> tuple[dict[str, FloatArray], FloatArray, float]:
+    """Algorithm 1 at an interval end: h = h_min phi_max / mean(phi), nodal values kept.
+
+    Returns the column on the new grid, the rate d(phi rho_mix)/dt over the interval just
+    ended (on its fixed grid, from its start column ``col``) and the new h.
+    """
+    col_end = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
+    bulk_rate = (col_end["phi"] * col_end["rho_c"] - col["phi"] * col["rho_c"]) / duration
+    h = h_min * PHI_MAX / col_end["phi"].mean()
+    col = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
+    return col, bulk_rate, h
+
+
+def _march(
+    model: ChuteModel,
+    u: FloatArray,
+    h: float,
+    h_min: float,
+    bounds: FloatArray,
+    t_out: FloatArray,
+    solver_options: dict[str, object],
+    lagged: bool,
+    extrapolate_mass: bool,
+) -> tuple[FloatArray, float, list[float], list[Record], dict[str, int]]:
+    """Integrate interval by interval over ``bounds``, h frozen within each (Algorithm 1).
+
+    Records the diagnostics (:func:`_diagnostics`) at ``t_out``.  Returns the final state
+    and h, the recorded times and diagnostics, and the summed solve_ivp statistics.
+    """
+    stats = {"nfev": 0, "njev": 0, "nlu": 0}
+    rec_t: list[float] = []
+    rec: list[Record] = []
+
+    def record(t: float, state: FloatArray, h_grid: float) -> None:
+        rec_t.append(t)
+        rec.append(_diagnostics(model, state, h_grid, h_min))
+
+    if t_out.size and t_out[0] == 0.0:
+        record(0.0, u, h)
+    first_step: float | None = None
+    lag: LaggedMass | None = None
+    bulk_rate = np.zeros(model.n)  # d(phi rho_mix)/dt over the previous interval, fixed grid
+    col = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
+    for t0, t1 in itertools.pairwise(bounds):
+        if lagged:
+            lag = _lagged_mass(col, bulk_rate, h / model.n, t0, extrapolate_mass)
+        inside = t_out[(t_out > t0) & (t_out <= t1)]
+        sol = _integrate_interval(
+            model, u, (t0, t1), h, lag, col["phi"], first_step, inside.size > 0, solver_options
+        )
+        for key in stats:
+            stats[key] += int(getattr(sol, key))
+        steps = np.diff(sol.t)
+        first_step = float(steps[-2] if steps.size > 1 else steps[-1])
+        for t in inside:
+            record(float(t), sol.y[:, -1] if t == t1 else sol.sol(t), h)
+        u = sol.y[:, -1]
+        col, bulk_rate, h = _rescale_height(model, u, h, h_min, col, t1 - t0)
+    return u, h, rec_t, rec, stats
+
+
+def _results(
+    model: ChuteModel,
+    u: FloatArray,
+    h: float,
+    rec_t: list[float],
+    rec: list[Record],
+    stats: dict[str, int],
+    inv: NDArray[np.intp],
+    start: float,
+) -> dict[str, FloatArray]:
+    """The dict returned by :func:`solve`, species back in the user's order (``inv``)."""
+    n = model.n
+    f, v = model.split(u)
+    return {
+        "t": np.asarray(rec_t),
+        "h": np.array([r[0] for r in rec]),
+        "v_avg": np.array([r[1] for r in rec]),
+        "ycom": np.array([r[2][inv] for r in rec]).reshape(len(rec), -1),
+        "f_hist": np.array([r[3][inv] for r in rec]).reshape(len(rec), model.nspec, n),
+        "y": (np.arange(n) + 0.5) * h / n,
+        "f": f[inv],
+        "v": v.copy(),
+        "wall_s": np.float64(time.perf_counter() - start),
+        "nfev": np.int64(stats["nfev"]),
+        "njev": np.int64(stats["njev"]),
+        "nlu": np.int64(stats["nlu"]),
+    }
+
+
 def solve(
     theta_deg: float = 25.0,
     density_ratios: ArrayLike = (1.0, 2.0),
@@ -517,113 +734,21 @@ def solve(
         "njev", "nlu" (summed over all intervals).  Species keep the user's order.
     """
     start = time.perf_counter()
-    ratios_in = np.atleast_1d(np.asarray(density_ratios, dtype=float))
-    comp_in = np.atleast_1d(np.asarray(composition, dtype=float))
-    if ratios_in.shape != comp_in.shape:
-        raise ValueError("density_ratios and composition must have the same length")
-    if not np.isclose(comp_in.sum(), 1.0):
-        raise ValueError("composition must sum to 1")
-    if pressure not in ("lagged", "coupled"):
-        raise ValueError("pressure must be 'lagged' or 'coupled'")
-    if jacobian not in ("coloured", "sparsity"):
-        raise ValueError("jacobian must be 'coloured' or 'sparsity'")
-    # Internal order: heaviest first, lightest last (the implicit species).
-    perm = np.argsort(-ratios_in, kind="stable")
-    inv = np.argsort(perm)
-    model = ChuteModel(
-        theta=float(np.radians(theta_deg)),
-        ratios=ratios_in[perm],
-        n=int(cells),
-        c=c,
-        b=b,
-        eps=eps,
-        p_floor=p_floor,
-        n_fixed_point=n_fixed_point,
-    )
-    n = model.n
-
+    ratios_in, comp_in = _checked_species(density_ratios, composition, pressure, jacobian)
+    model, perm, inv = _sorted_model(theta_deg, ratios_in, cells, c, b, eps, p_floor, n_fixed_point)
     h = float(h_min)
-    y0 = (np.arange(n) + 0.5) * h / n
+    y0 = (np.arange(model.n) + 0.5) * h / model.n
     f0 = initial_profiles(ratios_in, comp_in, initial, y0, h, width)[perm]
-    u = model.join(f0, np.zeros(n))
-
-    # Interval boundaries and output times.
-    n_int = max(1, int(np.ceil(t_end / h_update_interval - 1e-9)))
-    bounds = np.minimum(np.arange(n_int + 1) * h_update_interval, t_end)
-    t_out = bounds.copy() if output_times is None else np.asarray(output_times, dtype=float)
-    t_out = np.unique(t_out[(t_out >= 0.0) & (t_out <= t_end)])
-
-    if jacobian == "coloured" and pressure == "lagged":
-        jac_options: dict[str, object] = {"jac": ColouredJacobian(model)}
-    else:
-        jac_options = {"jac_sparsity": model.sparsity(pressure)}
-    stats = {"nfev": 0, "njev": 0, "nlu": 0}
-    rec_t: list[float] = []
-    rec: list[tuple[float, float, FloatArray, FloatArray]] = []
-
-    def record(t: float, state: FloatArray, h_grid: float) -> None:
-        rec_t.append(t)
-        rec.append(_diagnostics(model, state, h_grid, h_min))
-
-    if t_out.size and t_out[0] == 0.0:
-        record(0.0, u, h)
-    first_step: float | None = None
-    lag: LaggedMass | None = None
-    bulk_rate = np.zeros(n)  # d(phi rho_mix)/dt over the previous interval, fixed grid
-    col = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
-    for t0, t1 in itertools.pairwise(bounds):
-        dy = h / n
-        if pressure == "lagged":
-            lag = LaggedMass(
-                m0=col["phi"] * col["rho_c"] * dy,
-                rate=bulk_rate * dy if extrapolate_mass else np.zeros(n),
-                t0=float(t0),
-            )
-        inside = t_out[(t_out > t0) & (t_out <= t1)]
-        sol = solve_ivp(
-            model.rhs,
-            (t0, t1),
-            u,
-            method="BDF",
-            rtol=rtol,
-            atol=atol,
-            **jac_options,
-            args=(h, lag, col["phi"]),
-            dense_output=inside.size > 0,
-            first_step=None if first_step is None else min(first_step, t1 - t0),
-        )
-        if not sol.success:
-            raise RuntimeError(f"solve_ivp failed on [{t0}, {t1}]: {sol.message}")
-        for key in stats:
-            stats[key] += int(getattr(sol, key))
-        steps = np.diff(sol.t)
-        first_step = float(steps[-2] if steps.size > 1 else steps[-1])
-        for t in inside:
-            record(float(t), sol.y[:, -1] if t == t1 else sol.sol(t), h)
-        u = sol.y[:, -1]
-        # Algorithm 1: rescale the grid to the new height, keeping the nodal values.
-        col_end = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
-        bulk_rate = (col_end["phi"] * col_end["rho_c"] - col["phi"] * col["rho_c"]) / (t1 - t0)
-        h = h_min * PHI_MAX / col_end["phi"].mean()
-        col = model.column(*model.split(u), h, sweeps=_DIAG_SWEEPS)
-
+    u = model.join(f0, np.zeros(model.n))
+    bounds, t_out = _time_grid(t_end, h_update_interval, output_times)
+    jac_options = _jacobian_options(model, pressure, jacobian)
+    solver_options = {"rtol": rtol, "atol": atol, **jac_options}
+    u, h, rec_t, rec, stats = _march(
+        model, u, h, h_min, bounds, t_out, solver_options, pressure == "lagged", extrapolate_mass
+    )
     if "jac" in jac_options:
         stats["nfev"] += jac_options["jac"].nfev
-    f, v = model.split(u)
-    return {
-        "t": np.asarray(rec_t),
-        "h": np.array([r[0] for r in rec]),
-        "v_avg": np.array([r[1] for r in rec]),
-        "ycom": np.array([r[2][inv] for r in rec]).reshape(len(rec), -1),
-        "f_hist": np.array([r[3][inv] for r in rec]).reshape(len(rec), model.nspec, n),
-        "y": (np.arange(n) + 0.5) * h / n,
-        "f": f[inv],
-        "v": v.copy(),
-        "wall_s": np.float64(time.perf_counter() - start),
-        "nfev": np.int64(stats["nfev"]),
-        "njev": np.int64(stats["njev"]),
-        "nlu": np.int64(stats["nlu"]),
-    }
+    return _results(model, u, h, rec_t, rec, stats, inv, start)
 
 
 def main() -> None:
