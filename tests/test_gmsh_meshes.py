@@ -275,9 +275,10 @@ def test_gmsh_session_is_left_as_found():
 def test_wall_graded_flume_averages_across_its_graded_rows():
     """``numerics.wall_grading`` on a walled cross-section: the gmsh mesh is graded toward
     both walls, and the width averages of the profiles use the rows' own trapezoid weights:
-    each y level's weights sum to W, the average of z is W/2, and the average of z^2 is W^2/3
-    to the trapezoid error (2 %), closer than the plain node mean, which over-weights the
-    finely spaced nodes at the walls."""
+    each y level's weights sum to W, the average of z is W/2, and the average of z^2 equals
+    the composite trapezoid rule on that row's nodes (to round-off) and W^2/3 to the
+    trapezoid error (2 %), closer than the plain node mean, which over-weights the finely
+    spaced nodes at the walls."""
     cfg = load_config({
         "mixture": {"names": ["grain"], "density_ratios": [1.0], "composition": [1.0]},
         "domain": {"kind": "cross-section", "sides": "no-slip", "width": 10.0},
@@ -294,6 +295,10 @@ def test_wall_graded_flume_averages_across_its_graded_rows():
     avg = np.bincount(m._bins, w * z) / m._wsum
     np.testing.assert_allclose(avg, 5.0, rtol=1e-12)
     avg2 = np.bincount(m._bins, w * z**2) / m._wsum
+    # the composite trapezoid rule on each row's own nodes, computed independently
+    trap = np.array([np.trapezoid(np.sort(z[m._bins == b]) ** 2, np.sort(z[m._bins == b]))
+                     for b in range(m._wsum.size)]) / 10.0
+    np.testing.assert_allclose(avg2, trap, rtol=1e-12)
     plain = np.bincount(m._bins, z**2) / np.bincount(m._bins)
     exact = 100.0 / 3.0
     assert np.all(np.abs(avg2 - exact) < 0.02 * exact)  # trapezoid error on the graded row

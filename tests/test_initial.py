@@ -58,19 +58,23 @@ def test_light_near_base_warns_once_and_mixed_does_not(binary):
 
 def test_outputs_of_a_run(binary, outdir):
     res = run(binary, outdir=outdir, numerics__t_end=120.0, output__every=10.0,
-              output__profile_times=[50.0, 100.0], output__xdmf_every=50.0, prefix="outputs_")
+              output__profile_times=[48.1, 50.0, 100.0], output__xdmf_every=50.0,
+              prefix="outputs_")
     t = [r["t"] for r in res.rows]
     np.testing.assert_allclose(t, np.arange(0, 121, 10.0), atol=1e-12)  # exact output times
     with h5py.File(outdir / "profiles.h5") as fh:
-        assert sorted(g.attrs["t"] for g in fh["raw"].values()) == [50.0, 100.0]
-        avg = list(fh["avg"].values())
-        assert [g.attrs["snapshots"] for g in avg] == [20, 20]
+        assert sorted(g.attrs["t"] for g in fh["raw"].values()) == [48.1, 50.0, 100.0]
+        avg = sorted(fh["avg"].values(), key=lambda g: g.attrs["t"])
+        assert [g.attrs["snapshots"] for g in avg] == [20, 20, 20]
         for g in list(fh["raw"].values()) + avg:
             assert set(g) >= {"y", "f_light", "f_heavy", "v_x", "P", "tau", "I", "phi"}
         assert fh["spacetime/f_light"].shape == (len(t), fh["spacetime/xi"].shape[0])
-        # the averaged profile lies between the raw ones at t - 1.9 and t (v_x grows in time)
-        raw50 = next(g for g in fh["raw"].values() if g.attrs["t"] == 50.0)
-        assert np.all(avg[0]["v_x"][1:] < raw50["v_x"][1:])
+        # the averaged profile at t = 50 (20 snapshots over [48.1, 50]) lies between the raw
+        # ones at t - 1.9 and t: v_x grows in time from rest (no slip at the base: y > 0)
+        raw = {float(g.attrs["t"]): g for g in fh["raw"].values()}
+        avg50 = next(g for g in avg if g.attrs["t"] == 50.0)
+        assert np.all(raw[48.1]["v_x"][1:] < avg50["v_x"][1:])
+        assert np.all(avg50["v_x"][1:] < raw[50.0]["v_x"][1:])
     xdmf = (outdir / "fields.xdmf").read_text()
     assert xdmf.count('<Attribute Name="f_light"') == 3  # t = 0, 50, 100
     # every frame is on the true geometry: its own mesh, whose top is h(t) of the CSV row
