@@ -46,6 +46,7 @@ from dolfinx import fem, la, mesh
 from feseg import initial, rheology
 from feseg.chute import SteppedModelMixin, grade_towards_surface, newton_options, reason_name
 from feseg.entropy_viscosity import EntropyViscosity
+from feseg.interface_sharpening import InterfaceSharpening
 from feseg.linear_solvers import attach_splits
 from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
 from feseg.params import Config
@@ -139,6 +140,8 @@ class CrossSectionModel(SteppedModelMixin):
         self.stabilised = cfg["numerics.stabilisation"] in ("auto", "supg")
         self.ev = (EntropyViscosity(self) if cfg["numerics.stabilisation"] ==
                    "entropy-viscosity" else None)
+        self.sharpening = (InterfaceSharpening(self) if cfg["numerics.stabilisation"] ==
+                           "interface-sharpening" else None)
         self.F = self._residual()
         if source is not None:
             self.F += source(self, ufl.TestFunctions(self.W))
@@ -203,9 +206,11 @@ class CrossSectionModel(SteppedModelMixin):
         F = self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
+        grad_f = [ufl.grad(fi) for fi in cl["f"][: self.N - 1]]
         if self.ev is not None:
-            F += self.ev.term([ufl.grad(fi) for fi in cl["f"][: self.N - 1]], tests.grad_w_f,
-                              self.dx)
+            F += self.ev.term(grad_f, tests.grad_w_f, self.dx)
+        if self.sharpening is not None:
+            F += self.sharpening.term(cl["f"][: self.N - 1], grad_f, tests.grad_w_f, self.dx)
         return F
 
     def wall_friction(self, cl: dict, w_u: object) -> object:
@@ -223,7 +228,10 @@ class CrossSectionModel(SteppedModelMixin):
 
     def begin_attempt(self, hist: object) -> None:
         """Before each step attempt: the entropy viscosity from the last two accepted states
-        (:mod:`feseg.entropy_viscosity`); nothing without it."""
+        (:mod:`feseg.entropy_viscosity`), the sharpening speed from the last one
+        (:mod:`feseg.interface_sharpening`); nothing without them."""
+        if self.sharpening is not None:
+            self.sharpening.update(hist.states[0].x)
         if self.ev is None:
             return
         st = hist.states

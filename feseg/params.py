@@ -78,6 +78,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "max_rejections": 12,
         "layer_height": "dilatant",
         "stabilisation": "auto",
+        "sharpening_speed": 1.0,
         "h_rtol": 1.0e-6,
         "surface_grading": 0.0,
         "snes_atol": 1.0e-10,
@@ -118,7 +119,8 @@ _CHOICES = {
     "rheology.regularisation": ("none", "barker-gray-2017"),
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
-    "numerics.stabilisation": ("auto", "none", "supg", "entropy-viscosity"),
+    "numerics.stabilisation": ("auto", "none", "supg", "entropy-viscosity",
+                               "interface-sharpening"),
     # feseg.linear_solvers takes its SOLVERS from here (params imports no PETSc)
     "numerics.linear_solver": ("auto", "mumps", "superlu_dist", "petsc", "schur-lu",
                                "schur-gamg"),
@@ -437,6 +439,11 @@ def _validate_numerics(merged: dict) -> None:
     _choice(merged, "numerics.layer_height")
     _num(merged, "numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
     _choice(merged, "numerics.stabilisation")
+    _num(merged, "numerics.sharpening_speed", 0.0, 100.0, open_lo=True)
+    if nu["stabilisation"] == "interface-sharpening" and not \
+            merged["mixture"]["interface_width"] > 0.0:
+        raise ConfigError("mixture.interface_width", "must be > 0 with numerics.stabilisation "
+                          "= interface-sharpening: it is the width eps the sharpening keeps")
     if nu["dt_min"] >= nu["dt"]:
         raise ConfigError("numerics.dt_min", f"must be below numerics.dt = {nu['dt']:g}")
     if nu["dt_min"] > nu["dt_max"]:
