@@ -102,19 +102,41 @@ def test_speed_is_the_lagged_largest_species_speed():
     assert m.sharpening.gamma.value == pytest.approx(0.3, rel=1e-12)
 
 
-def test_a_short_run_keeps_the_inventory():
-    """Rayleigh-Taylor from rest on 8 x 8 to t = 2 with the sharpening on: the inventory of the
-    light fluid is kept to round-off (the flux is a divergence with zero normal component)."""
+def _short_run(comm: MPI.Comm, prefix: str):
+    """Rayleigh-Taylor from rest on 8 x 8 to t = 2 with the sharpening on."""
     cfg = _config(8)
     cfg = load_config({**cfg.sections, "numerics": {**cfg.sections["numerics"], "cells_z": 8,
                                                     "t_end": 2.0, "dt": 0.01}})
     phys = functools.partial(NewtonianMixture, viscosities=[1.0])
-    res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="t_sharp_run_",
-                   model_class=functools.partial(CrossSectionModel, physics=phys))
+    return simulate(cfg, None, comm=comm, progress=False, prefix=prefix,
+                    model_class=functools.partial(CrossSectionModel, physics=phys))
+
+
+def test_a_short_run_keeps_the_inventory():
+    """The inventory of the light fluid is kept to round-off (the flux is a divergence with zero
+    normal component), and the speed has been switched on by the flow."""
+    res = _short_run(MPI.COMM_SELF, "t_sharp_run_")
     m0 = res.rows[0]["mean_f_light"]
     assert res.rows[-1]["t"] == pytest.approx(2.0)
     assert max(abs(r["mean_f_light"] - m0) for r in res.rows) < 1e-12
     assert res.model.sharpening.gamma.value > 0.0
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="compares 2 ranks with 1")
+def test_two_ranks_give_the_serial_run():
+    """The same short run on COMM_WORLD and on one rank: the same steps, v_rms, y_com and f
+    range, and the same speed Gamma (a max over both ranks' cells)."""
+    world = MPI.COMM_WORLD
+    ref = _short_run(MPI.COMM_SELF, "t_sharp_ser_") if world.rank == 0 else None
+    par = _short_run(world, "t_sharp_par_")
+    gam = par.model.sharpening.gamma.value
+    if world.rank == 0:
+        assert len(par.rows) == len(ref.rows)
+        for a, b in zip(ref.rows, par.rows, strict=True):
+            for key in ("steps", "v_rms_plane", "ycom_light", "f_min", "f_max"):
+                assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+        assert gam == pytest.approx(ref.model.sharpening.gamma.value, rel=1e-8)
 
 
 @pytest.mark.parametrize("over, key", [({"interface_width": 0.0}, "mixture.interface_width"),
