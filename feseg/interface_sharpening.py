@@ -17,7 +17,7 @@ the mesh (the source of the unlimited transport's overshoots). The model's veloc
 Gamma = ``numerics.sharpening_speed`` x max |a| with a = u_plane + v_i e_n the species velocity
 of the last accepted state (lagged, so it is a known coefficient in each Newton solve and the
 forms are compiled once); the bounded regime of Mirjalili et al. needs Gamma >= max |u| and
-eps >= the node spacing. delta = 1e-3 / (4 eps), a thousandth of the interface's gradient.
+eps >= the node spacing. delta = DELTA_REL / (4 eps), a thousandth of the interface's gradient.
 
 The sharpening is a numerical model: it makes a diffuse interface of fixed width out of a
 sharp one. It is not a part of the granular model (whose diffusion D = b gdot d^2 is physical),
@@ -35,6 +35,15 @@ import basix
 import numpy as np
 import ufl
 from dolfinx import fem
+
+#: delta of the normal n = grad f / sqrt(|grad f|^2 + delta^2), relative to the gradient
+#: 1 / (4 eps) at the centre of the equilibrium interface. It is an O(delta) error in the
+#: equilibrium (|b(eps)| / |b(2 eps)| of tests/test_interface_sharpening.py stops falling at
+#: 0.014, 0.026, 0.061 for 0.01, 0.02, 0.05 on 64 cells) and a stiffness of Newton's (the
+#: derivative of n grows as 1 / delta where grad f is small): van Keken 1b on 32^2 to t = 30
+#: took 638 Newton iterations and 12 rejected steps (9 of them DIVERGED_LINE_SEARCH) at 1e-3,
+#: 157 and 2 at 0.05 (benchmarks/results/van_keken.md)
+DELTA_REL = 1e-3
 
 
 class InterfaceSharpening:
@@ -72,7 +81,7 @@ class InterfaceSharpening:
     def term(self, f: list, grad_f: list, grad_w: list, dx: Any) -> Any:
         """sum_i int Gamma (eps grad f_i - f_i (1 - f_i) n_i) . grad w_i dx (the residual of
         the flux J_s = -Gamma (eps grad f - f (1 - f) n), as a diffusion flux enters it)."""
-        delta2 = (1e-3 / (4.0 * self.eps)) ** 2
+        delta2 = (DELTA_REL / (4.0 * self.eps)) ** 2
         out = 0
         for fi, g, v in zip(f, grad_f, grad_w, strict=True):
             n = g / ufl.sqrt(ufl.dot(g, g) + delta2)
