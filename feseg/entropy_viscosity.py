@@ -59,11 +59,10 @@ class EntropyViscosity:
         fs = [0.5 * (pn[2][i] + pm[2][i]) for i in range(n)]
         us = 0.5 * (pn[0] + pm[0])
         cl = model.closures_of(us, 0.5 * (pn[1] + pm[1]), fs)
-        e_n = model.physics.e_n
         h = ufl.CellDiameter(model.msh)
         amax, rmax, ent = [], [], []
         for i in range(n):
-            a = cl["u_plane"] + cl["speeds"][i] * e_n
+            a = cl["species_velocity"][i]
             E_n = 0.5 * (pn[2][i] - 0.5) ** 2
             E_m = 0.5 * (pm[2][i] - 0.5) ** 2
             R = (E_n - E_m) * self.inv_dt + (fs[i] - 0.5) * ufl.dot(a, ufl.grad(fs[i]))

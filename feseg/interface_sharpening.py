@@ -17,7 +17,8 @@ the mesh (the source of the unlimited transport's overshoots). The model's veloc
 Gamma = ``numerics.sharpening_speed`` x max |a| with a = u_plane + v_i e_n the species velocity
 of the last accepted state (lagged, so it is a known coefficient in each Newton solve and the
 forms are compiled once); the bounded regime of Mirjalili et al. needs Gamma >= max |u| and
-eps >= the node spacing. delta = DELTA_REL / (4 eps), a thousandth of the interface's gradient.
+eps >= the node spacing. delta = DELTA_REL / (4 eps), a fraction DELTA_REL (1e-3) of the gradient
+at the interface's centre.
 
 The sharpening is a numerical model: it makes a diffuse interface of fixed width out of a
 sharp one. It is not a part of the granular model (whose diffusion D = b gdot d^2 is physical),
@@ -65,11 +66,9 @@ class InterfaceSharpening:
         parts = ufl.split(self.w_n)
         fu = [parts[2][i] for i in range(model.N - 1)]
         cl = model.closures_of(parts[0], parts[1], fu)
-        speeds = [cl["u_plane"] + cl["speeds"][i] * model.physics.e_n
-                  for i in range(model.N - 1)]
         pts, _ = basix.make_quadrature(model.msh.basix_cell(), 2 * model.k)
-        self._speed = fem.Expression(ufl.as_vector([ufl.sqrt(ufl.dot(a, a)) for a in speeds]),
-                                     pts)
+        self._speed = fem.Expression(ufl.as_vector([ufl.sqrt(ufl.dot(a, a))
+                                                    for a in cl["species_velocity"]]), pts)
 
     def update(self, x_n: np.ndarray) -> None:
         """Gamma = factor max |a| over the quadrature points of the accepted state x_n.

@@ -103,6 +103,9 @@ class Mixture:
         cl.update(self.constitutive(cl))
         cl["rho_b"] = cl["phi"] * cl["rho_mix"]
         cl["fluxes"], cl["speeds"] = self.transport(cl, jet.grad_f)
+        # a_i = u_plane + v_i e_n: the velocity that carries species i (SUPG, entropy
+        # viscosity, interface sharpening)
+        cl["species_velocity"] = [cl["u_plane"] + v * self.e_n for v in cl["speeds"]]
         return cl
 
     def constitutive(self, cl: dict) -> dict:
@@ -131,10 +134,9 @@ class Mixture:
             F += species_residual(f_t[i], fi, tests.w_f[i], cl["fluxes"][i], cl["u_plane"], dx,
                                   grad_w=tests.grad_w_f[i])
             if supg_rate is not None:
-                a_i = cl["u_plane"] + cl["speeds"][i] * self.e_n
                 total = cl["u_plane"] * fi + cl["fluxes"][i]
-                F += supg_residual(f_t[i], total, a_i, cl["D_f"], tests.w_f[i], supg_rate,
-                                   cell_size, dx)
+                F += supg_residual(f_t[i], total, cl["species_velocity"][i], cl["D_f"],
+                                   tests.w_f[i], supg_rate, cell_size, dx)
         return F
 
 
