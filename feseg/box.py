@@ -90,9 +90,9 @@ class BoxModel(CrossSectionModel):
         """The measure of the lid, L W."""
         return self.length * self.width
 
-    def _periodic_directions(self) -> list[tuple[int, float, float]]:
+    def periodic_directions(self) -> list[tuple[int, float, float]]:
         """x always; z with periodic sides."""
-        return [(0, 0.0, self.length), *super()._periodic_directions()]
+        return [(0, 0.0, self.length), *super().periodic_directions()]
 
     def _horizontal_extent(self) -> dict[int, tuple[float, float]]:
         """{coordinate: (lo, hi)} of x and z."""

@@ -165,6 +165,9 @@ class SteppedModelMixin:
         ev, vmax, ef = glob
         return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
 
+    #: the grains' stochastic species flux (:mod:`feseg.fluctuations`); None: deterministic
+    fluctuations = None
+
     #: retry a failed lagged-Jacobian solve with fresh Jacobians (see :meth:`solve`)
     retry_with_fresh_jacobian = True
 

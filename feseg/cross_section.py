@@ -46,6 +46,7 @@ from dolfinx import fem, la, mesh
 from feseg import initial, rheology
 from feseg.chute import SteppedModelMixin, grade_towards_surface, newton_options, reason_name
 from feseg.entropy_viscosity import EntropyViscosity
+from feseg.fluctuations import Fluctuations
 from feseg.interface_sharpening import InterfaceSharpening
 from feseg.linear_solvers import attach_splits
 from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
@@ -81,7 +82,7 @@ class CrossSectionModel(SteppedModelMixin):
     """Spaces, closures, residual and solver of the cross-section, built once and reused.
 
     The geometry enters only through :attr:`MESH_AXES` (the axes the mesh spans, in the order of
-    its coordinates), :meth:`_make_mesh`, :meth:`_periodic_directions` and
+    its coordinates), :meth:`_make_mesh`, :meth:`periodic_directions` and
     :meth:`interface_displacement`: :class:`feseg.box.BoxModel` is this model on a 3D mesh."""
 
     captures_overturning = True
@@ -148,6 +149,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.bcs = self._boundary_conditions(top, walls)
         self._build_solver(nu)
         self._build_diagnostics()
+        self.fluctuations = (Fluctuations(self) if cfg["fluctuations.enabled"] else None)
 
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
@@ -167,7 +169,7 @@ class CrossSectionModel(SteppedModelMixin):
         """The measure of the lid (its length W in the section)."""
         return self.width
 
-    def _periodic_directions(self) -> list[tuple[int, float, float]]:
+    def periodic_directions(self) -> list[tuple[int, float, float]]:
         """(coordinate, lo, hi) of the periodic directions: z with periodic sides."""
         if self.cfg["domain.sides"] != "periodic":
             return []
@@ -226,6 +228,16 @@ class CrossSectionModel(SteppedModelMixin):
         slip = ufl.sqrt(ufl.dot(u, u) + 1e-6)
         return mu_w * P * ufl.dot(u, w_u) / slip * self.ds_walls
 
+    def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
+        """The stepper's scaled error (:meth:`feseg.chute.SteppedModelMixin.error_norm`); with
+        fluctuations, the species error seen through their filter
+        (:meth:`feseg.fluctuations.Fluctuations.smoothed_error`)."""
+        fl = self.fluctuations
+        if fl is not None and fl.error_filter is not None:
+            e = e.copy()
+            e[fl.f_dofs] = fl.smoothed_error(e[fl.f_dofs])
+        return super().error_norm(e, new)
+
     def begin_attempt(self, hist: object) -> None:
         """Before each step attempt: the entropy viscosity from the last two accepted states
         (:mod:`feseg.entropy_viscosity`), the sharpening speed from the last one
@@ -272,7 +284,7 @@ class CrossSectionModel(SteppedModelMixin):
 
     def _build_solver(self, nu: dict) -> None:
         """One SNES on the periodic (reduced) space with the lid-pressure multiplier."""
-        self.pm = PeriodicMap(self.W, self._periodic_directions())
+        self.pm = PeriodicMap(self.W, self.periodic_directions())
         # auto: MUMPS, which pivots through the saddle point's zero pressure block (PETSc's LU
         # does not); the block preconditioners get their splits [u, f | p, lambda]
         opts = newton_options(nu, self.comm, saddle_point=True)
@@ -338,6 +350,7 @@ class CrossSectionModel(SteppedModelMixin):
             forms[f"m0_{name}"] = cl["phi"] * fi * dx
             forms[f"m1_{name}"] = y * cl["phi"] * fi * dx
             forms[f"f_{name}"] = fi * dx
+            forms[f"top_{name}"] = fi * self.ds_top
             for n in (1, 2):
                 arg = 2.0 * math.pi * n * z / self.width
                 forms[f"c{n}_{name}"] = fi * ufl.cos(arg) * dx
@@ -406,7 +419,8 @@ class CrossSectionModel(SteppedModelMixin):
         cols = ["h", "v_avg", "v_surface", "phi_avg", "illposed_fraction", "ke_plane",
                 "v_rms_plane", "umax_plane", "f_min", "f_max"]
         cols += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
-        return cols + [f"amp_{n}_{m}" for n in names for m in (1, 2)]
+        cols += [f"amp_{n}_{m}" for n in names for m in (1, 2)]
+        return cols + [f"surface_f_{n}" for n in names]
 
     def _integrals(self, keys: tuple[str, ...] | None = None) -> dict[str, float]:
         """The scalar integrals (all, or ``keys``) of ``w_tmp``, summed over ranks."""
@@ -443,6 +457,7 @@ class CrossSectionModel(SteppedModelMixin):
             m0, m1 = v[f"m0_{name}"], v[f"m1_{name}"]
             out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
             out[f"mean_f_{name}"] = v[f"f_{name}"] / area
+            out[f"surface_f_{name}"] = v[f"top_{name}"] / self.lid_area
             for n in (1, 2):
                 out[f"amp_{name}_{n}"] = 2.0 / area * math.hypot(v[f"c{n}_{name}"],
                                                                  v[f"s{n}_{name}"])

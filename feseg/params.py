@@ -98,6 +98,14 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "checkpoint_wall_s": 30.0,
         "progress_every_s": 2.0,
     },
+    # the stochastic species flux of the grains (feseg.fluctuations): cross-section and box
+    "fluctuations": {
+        "enabled": False,
+        "length_x": 20.0,
+        "seed": 0,
+        "interval": 2.0,
+        "correlation_length": 1.0,
+    },
     # the hybrid run (feseg.handoff): the cross-section until the overturning is over, then the
     # column from the width-averaged state
     "handoff": {
@@ -254,6 +262,7 @@ def validate(raw: dict) -> Config:
     _validate_numerics(merged)
     _validate_output(merged)
     _validate_handoff(merged)
+    _validate_fluctuations(merged)
     cfg = Config(merged)
     _check_steady_flow_exists(cfg)
     return cfg
@@ -500,6 +509,22 @@ def _validate_handoff(merged: dict) -> None:
     _num(merged, "handoff.inversion_max", 0.0, 1.0, open_lo=True)
     _num(merged, "handoff.check_every", 0.0, open_lo=True)
     _num(merged, "handoff.at", 0.0)
+
+
+def _validate_fluctuations(merged: dict) -> None:
+    """fluctuations.*: the grains' stochastic species flux (:mod:`feseg.fluctuations`)."""
+    fl = merged["fluctuations"]
+    if not isinstance(fl["enabled"], bool):
+        raise ConfigError("fluctuations.enabled", "must be true or false")
+    if fl["enabled"] and merged["domain"]["kind"] == "column":
+        raise ConfigError("fluctuations.enabled", 'needs domain.kind = "cross-section" or "box" '
+                          "(the column's width average has no fluctuations to resolve)")
+    if fl["enabled"] and len(merged["mixture"]["names"]) < 2:
+        raise ConfigError("fluctuations.enabled", "needs at least two species")
+    _num(merged, "fluctuations.length_x", 0.0, 1.0e6, open_lo=True)
+    _num(merged, "fluctuations.seed", 0.0, 2.0**62, integer=True)
+    _num(merged, "fluctuations.interval", 0.0, 100.0, open_lo=True)
+    _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
 
 
 def _validate_domain(merged: dict) -> None:

@@ -240,10 +240,15 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
     next_ck = (math.floor(t / ce + 1e-9) + 1) * ce
     consecutive = 0
     bounds_cuts: list[float] = []  # violations of consecutive bounds rejections
+    noise = model.fluctuations
     while t < t_end - 1e-9:
         dt = min(dt, nu["dt_max"], t_end - t)
         if t_end - (t + dt) < 1e-3 * dt:
             dt = t_end - t
+        if noise is not None:  # land on the next impulse time (feseg.fluctuations)
+            t_next = noise.next_time(t)
+            if t_next - (t + dt) < 1e-3 * dt:
+                dt = t_next - t
         q = stepper.order(hist)
         a = stepper.attempt(hist, dt)
         stats.newton_its += a.its
@@ -265,6 +270,8 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         t = a.state.t
         stats.solve_s = time.perf_counter() - tic - stats.output_s
         rec.emit_until(hist, t)
+        if noise is not None:
+            _impulse(noise, model, hist, t)
         dt = stepper.dt_after_acceptance(a, dt, q)
         prog(t, dt, a.its, stats)
         if ck is not None and t >= next_ck - 1e-9 and t < t_end - 1e-9:
@@ -275,6 +282,22 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         if stop_after_steps is not None and stats.steps >= stop_after_steps:
             break
     return dt
+
+
+def _impulse(noise, model, hist: History, t: float) -> None:
+    """At an impulse time, add the grains' noise increment (:mod:`feseg.fluctuations`) to every
+    stored state, so the BDF history and the output polynomial go on from the kicked state
+    (new State objects: a checkpoint kept in memory holds the old ones)."""
+    j = noise.due(t)
+    if j is None:
+        return
+    df = noise.apply(hist.newest.x, j)
+    idx = noise.f_dofs
+    for k, s in enumerate(hist.states):
+        x = s.x.copy()
+        x[idx] += df
+        hist.states[k] = State(s.t, x, s.h)
+    model.w.x.array[:] = hist.newest.x
 
 
 class _Checkpointer:

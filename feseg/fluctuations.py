@@ -1,0 +1,275 @@
+"""Fluctuations from the grains: a stochastic species flux consistent with the model's diffusion
+(fluctuating hydrodynamics), applied to the cross-section and the box as conservative impulses.
+
+For N same-size species at number density n = phi / V_p (V_p = pi d^3 / 6) the fluxes
+
+    J~_i = sqrt(2 D / n) sum_k (delta_ik - f_i) sqrt(f_k) xi_k,
+    <xi_k(r, t) xi_l(r', t')> = delta_kl delta(r - r') delta(t - t') I,
+
+give sum_i J~_i = 0 and <J~_i J~_j> = (2 D / n)(f_i delta_ij - f_i f_j) delta delta: the
+multinomial covariance of grains, so that with the diffusive flux -D grad f_i the equilibrium
+variance of f in a volume V is the binomial f (1 - f) / (n V) (fluctuation-dissipation). The
+cross-section stands for an average over a downslope length L_x (``fluctuations.length_x``): its
+n is the areal number density n L_x. The box resolves x (L_x = 1). D = b gdot d^2 is the model's
+own diffusivity, so a layer at rest is quiet until it flows.
+
+**Numerics** (``fluctuations.interval`` tau, ``fluctuations.correlation_length`` ell):
+
+* White noise is not smooth in time, so it is not put into the BDF step (its Milne estimate and
+  its history would see it as error). At every t_j = j tau the steps land on t_j, and the
+  accepted state receives the impulse of the noise over one interval (Ito: its amplitude from
+  the state at t_j, the increment independent of it):
+
+      (M + ell^2 K) df_i = sum_q w_q dJ_i(x_q) . grad v(x_q),   dJ_i = J~_i integrated over tau,
+
+  with the Wiener increments drawn at the quadrature points x_q of the residual's rule (variance
+  tau / w_q, w_q the physical weight): with ell = 0 their covariance is 2 D s tau times the
+  stiffness matrix K, the exact discrete counterpart of the continuum forcing, and the
+  stationary covariance of the nodal f under M df = -D K f dt + dW is s M^{-1} (s = f(1 - f) /
+  n): the binomial count, seen through the FE mass matrix (a cell average of f has variance
+  s m_K^T M^{-1} m_K / |K|^2, m_K = int_K v; a resolved Fourier mode s / A).
+* ell > 0 smooths the impulse with the Helmholtz filter (M + ell^2 K)^{-1} M: the modes k << 1/ell
+  keep the binomial structure factor, shorter ones get it times (1 + ell^2 k^2)^{-2}. The
+  continuum does not describe composition below the grain scale; the filter also bounds the
+  relaxation rate of every impulse by D / ell^2, so the step controller can follow the response
+  with steps much longer than a grain-scale diffusion time.
+* The BDF history is shifted by the impulse (every stored state gets the same df), so BDF2 and
+  its error estimate go on across impulses; the outputs interpolate the shifted history.
+* The step controller measures the species error through the same filter, (M + ell^2 K)^{-1}
+  M e_f: a kicked sharp interface relaxes on the grid scale faster than any useful step, and
+  with the raw error the controller would follow every kick (on the demo's case at 1 d cells:
+  204 steps and 60 rejections to t = 100 against 82 and 2 with the filter at ell = 1 d).
+  Scales below ell are integrated L-stably but not followed in time.
+* Both operators conserve every species exactly (the test function 1 has no gradient; K 1 = 0).
+  Near f = 0 and 1 the amplitude vanishes, but a discrete impulse can still overshoot there:
+  nodal values the impulse takes below min(0, f_before) or above max(1, f_before) are clipped
+  (N species: projected onto the simplex), and the inventory clipped off is returned to the
+  mixed nodes in proportion to m_a f_a (1 - f_a), so every species is conserved to round-off.
+  The clipped inventory is counted (``clipped``).
+* Reproducible and partition-independent: the Wiener increments are a counter-based hash of
+  (seed, j, original cell index, quadrature point, component, species), so 1 and 2 ranks and a
+  resumed run draw the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import basix.ufl
+import numpy as np
+import ufl
+from dolfinx import fem, la
+
+from feseg.periodic import PeriodicLinearProblem, PeriodicMap, lu_options
+
+#: volume of a grain of diameter d = 1
+GRAIN_VOLUME = math.pi / 6.0
+#: the packing fraction below which the number density of the noise amplitude is held
+PHI_FLOOR = 0.3
+
+__all__ = ["GRAIN_VOLUME", "Fluctuations", "gaussian_hash"]
+
+_M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64 finaliser (Steele, Lea & Flood 2014) on uint64 arrays (wrapping arithmetic)."""
+    x = (x + np.uint64(0x9E3779B97F4A7C15)) & _M64
+    x = ((x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)) & _M64
+    x = ((x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)) & _M64
+    return x ^ (x >> np.uint64(31))
+
+
+def gaussian_hash(seed: int, event: int, counters: np.ndarray) -> np.ndarray:
+    """Standard normal numbers z(seed, event, c) for integer counters c >= 0 (Box-Muller on two
+    SplitMix64 hashes): the same value for the same (seed, event, c) on any rank."""
+    with np.errstate(over="ignore"):
+        key = _splitmix64(np.array([seed], dtype=np.uint64))[0]
+        key = _splitmix64(np.array([key ^ np.uint64(event)], dtype=np.uint64))[0]
+        c = counters.astype(np.uint64) * np.uint64(2)
+        h1 = _splitmix64(c ^ key)
+        h2 = _splitmix64((c + np.uint64(1)) ^ key)
+    u1 = ((h1 >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    u2 = (h2 >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * math.pi * u2)
+
+
+class Fluctuations:
+    """The stochastic species flux of a cross-section or box model (module docstring)."""
+
+    def __init__(self, model: object):
+        """Forms and solver on ``model``'s mesh: the impulse's right-hand side, the filter
+        M + ell^2 K on the species space, the quadrature weights; compiled once."""
+        cfg = model.cfg
+        fl = cfg.sections["fluctuations"]
+        self.model, self.comm, self.N = model, model.comm, model.N
+        self.tau, self.seed = float(fl["interval"]), int(fl["seed"])
+        self.ell = float(fl["correlation_length"])
+        # the section is an x-average over length_x; the box resolves x
+        self.length_x = float(fl["length_x"]) if "x" not in model.MESH_AXES else 1.0
+        msh = model.msh
+        self.gdim = msh.geometry.dim
+        self.qdeg = model.dx.metadata()["quadrature_degree"]
+        Qe = basix.ufl.quadrature_element(msh.basix_cell(), value_shape=(self.gdim,),
+                                          degree=self.qdeg)
+        self.Q = fem.functionspace(msh, Qe)
+        self.xi = [fem.Function(self.Q) for _ in range(self.N)]
+        self.state = fem.Function(model.W)
+        self.Vf, self.f_dofs = model.W.sub(2).collapse()
+        self.f_dofs = np.asarray(self.f_dofs).ravel()
+        self.df = fem.Function(self.Vf)
+        dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": self.qdeg})
+        v = ufl.TestFunction(self.Q)
+        self._w_form = fem.form(ufl.inner(v, ufl.as_vector([1.0] * self.gdim)) * dx)
+        self._ell2 = fem.Constant(msh, PETSc.ScalarType(self.ell**2))
+        du, dv = ufl.TrialFunction(self.Vf), ufl.TestFunction(self.Vf)
+        a = (ufl.inner(du, dv) + self._ell2 * ufl.inner(ufl.grad(du), ufl.grad(dv))) * dx
+        L = self._impulse_form(dv, dx)
+        self.pm = PeriodicMap(self.Vf, model.periodic_directions())
+        self.problem = PeriodicLinearProblem(
+            a, L, self.df, [], self.pm, petsc_options_prefix=f"{model.prefix}noise_",
+            petsc_options=lu_options(self.comm))
+        # the step controller's view of the species error: the same filter, on e
+        self._e_in, self._e_out = fem.Function(self.Vf), fem.Function(self.Vf)
+        self.error_filter = (PeriodicLinearProblem(
+            a, ufl.inner(self._e_in, dv) * dx, self._e_out, [], self.pm,
+            petsc_options_prefix=f"{model.prefix}noise_err_",
+            petsc_options=lu_options(self.comm)) if self.ell > 0 else None)
+        self._setup_counters()
+        self._setup_lumped_mass()
+        self.clipped = 0.0  # inventory clipped off and returned, summed over impulses
+        self.impulses = 0
+
+    def _impulse_form(self, dv: object, dx: ufl.Measure) -> ufl.Form:
+        """sum_i int dJ_i . grad v_i dx, dJ_i = sqrt(2 D / (n L_x)) sum_k (delta_ik - f_i)
+        sqrt(f_k^+) xi_k with xi_k the stored increments (already scaled by sqrt(tau / w_q))."""
+        cl = self.model.closures(self.state)
+        f = [ufl.min_value(ufl.max_value(fi, 0.0), 1.0) for fi in cl["f"]]
+        # phi(I) = phi_max - beta I can drop toward 0 where I is large (under the lid in the
+        # overturn): the noise of a dilute spot is not the dense model's, so n is floored
+        n = ufl.max_value(cl["phi"], PHI_FLOOR) / GRAIN_VOLUME * self.length_x
+        amp = ufl.sqrt(2.0 * ufl.max_value(cl["D_f"], 0.0) / n)
+        root = [ufl.sqrt(fk) for fk in f]
+        form = 0
+        for i in range(self.N - 1):
+            flux = sum(((1.0 if i == k else 0.0) - f[i]) * root[k] * self.xi[k]
+                       for k in range(self.N))
+            form += amp * ufl.inner(flux, ufl.grad(dv[i])) * dx
+        return form
+
+    def _setup_counters(self) -> None:
+        """The hash counter of every owned quadrature value: (cell, point, component, species)
+        with the original (input) cell index, and the owned quadrature dofs."""
+        msh = self.model.msh
+        tdim = msh.topology.dim
+        n_cells = msh.topology.index_map(tdim).size_local
+        self.n_cells_global = msh.topology.index_map(tdim).size_global
+        orig = np.asarray(msh.topology.original_cell_index[:n_cells], dtype=np.int64)
+        dofs = np.asarray(self.Q.dofmap.list[:n_cells], dtype=np.int64)  # (cells, nq)
+        self.nq = dofs.shape[1]
+        bs = self.gdim
+        self._qidx = (dofs[:, :, None] * bs + np.arange(bs)[None, None, :]).ravel()
+        point = np.arange(self.nq)[None, :, None]
+        comp = np.arange(bs)[None, None, :]
+        self._base = ((orig[:, None, None] * self.nq + point) * bs + comp).ravel()
+
+    def _setup_lumped_mass(self) -> None:
+        """m_a = int v_a of the species nodes (exact integrals of Lagrange fields:
+        int f = sum_a m_a f_a), at the reference height; rescaled with h at use."""
+        v = ufl.TestFunction(self.Vf)
+        m = fem.assemble_vector(fem.form(v[0] * ufl.dx(domain=self.model.msh)))
+        m.scatter_reverse(la.InsertMode.add)
+        m.scatter_forward()
+        bs = self.Vf.dofmap.index_map_bs
+        self._m_ref, self._m_h = m.array[::bs].copy(), self.model.h
+        self._n_owned_nodes = self.Vf.dofmap.index_map.size_local
+
+    def smoothed_error(self, e_f: np.ndarray) -> np.ndarray:
+        """(M + ell^2 K)^{-1} M e_f: the species error as the step controller sees it. The
+        grains' noise is resolved down to ell, and the response of a kicked sharp interface
+        on the grid scale below it is integrated (L-stably) but not followed in time; without
+        the filter (ell = 0) e_f itself. Collective."""
+        if self.error_filter is None:
+            return e_f
+        self._e_in.x.array[:] = e_f
+        self._e_out.x.array[:] = 0.0
+        self.error_filter.solve()
+        if self.error_filter.solver.getConvergedReason() <= 0:
+            return e_f  # judged unfiltered (stricter) rather than not at all
+        return self._e_out.x.array.copy()
+
+    def next_time(self, t: float) -> float:
+        """The first impulse time t_j = j tau after t."""
+        return (math.floor(t / self.tau + 1e-9) + 1) * self.tau
+
+    def due(self, t: float) -> int | None:
+        """j if t is an impulse time j tau (j >= 1), else None."""
+        j = round(t / self.tau)
+        return j if j >= 1 and abs(t - j * self.tau) <= 1e-9 * max(1.0, abs(t)) else None
+
+    def draw(self, j: int) -> None:
+        """Fill xi_k with the Wiener increments of interval j: N(0, tau / w_q) per quadrature
+        value, w_q the physical weight at the current height."""
+        wq = fem.assemble_vector(self._w_form).array[self._qidx]
+        scale = np.sqrt(self.tau / wq)
+        stride = self.n_cells_global * self.nq * self.gdim
+        for k, xk in enumerate(self.xi):
+            z = gaussian_hash(self.seed, j, self._base + k * stride)
+            xk.x.array[self._qidx] = z * scale
+            xk.x.scatter_forward()
+
+    def increment(self, x: np.ndarray, j: int) -> np.ndarray:
+        """The impulse df (in the state's species dofs, local incl. ghosts) at the state ``x``
+        for interval j, before the bounds projection. Collective."""
+        self.state.x.array[:] = x
+        self.draw(j)
+        self.df.x.array[:] = 0.0  # a linear solve: the same bits whatever came before
+        self.problem.solve()
+        reason = self.problem.solver.getConvergedReason()
+        if reason <= 0:
+            from feseg.parallel import SimulationError
+
+            raise SimulationError(f"fluctuations: the impulse solve of interval {j} did not "
+                                  f"converge (SNES reason {reason})")
+        df = self.df.x.array.copy()
+        if not self.comm.allreduce(bool(np.all(np.isfinite(df))), op=MPI.LAND):
+            from feseg.parallel import SimulationError
+
+            raise SimulationError(f"fluctuations: the impulse of interval {j} (t = "
+                                  f"{j * self.tau:.6g}) is not finite")
+        return df
+
+    def apply(self, x: np.ndarray, j: int) -> np.ndarray:
+        """df of interval j at state ``x``, projected onto the bounds (module docstring):
+        returns the species-dof change to add to every stored state. Collective."""
+        df = self.increment(x, j)
+        before = x[self.f_dofs].reshape(-1, self.N - 1)
+        after = before + df.reshape(-1, self.N - 1)
+        after = self._project(before, after)
+        self.impulses += 1
+        return (after - before).ravel()
+
+    def _project(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """Clip what the impulse took out of [min(0, f_before), max(1, f_before)] for all N
+        species and return the clipped inventory of each to its mixed nodes."""
+        full_b = np.column_stack([before, 1.0 - before.sum(axis=1)])
+        full_a = np.column_stack([after, 1.0 - after.sum(axis=1)])
+        lo, hi = np.minimum(full_b, 0.0), np.maximum(full_b, 1.0)
+        out = np.clip(full_a, lo, hi)
+        s = out.sum(axis=1, keepdims=True)  # back onto sum f = 1 (the simplex for N > 2)
+        out = np.where(np.abs(s - 1.0) > 0.0, out / np.where(s > 0, s, 1.0), out)
+        m = self._m_ref * (self.model.h / self._m_h)
+        n = self._n_owned_nodes
+        delta = (m[:n, None] * (full_a[:n] - out[:n])).sum(axis=0)
+        g = np.clip(out * (1.0 - out), 0.0, None)
+        norm = (m[:n, None] * g[:n]).sum(axis=0)
+        loc = np.concatenate([delta, norm])
+        glob = np.empty_like(loc)
+        self.comm.Allreduce(loc, glob, op=MPI.SUM)
+        delta, norm = glob[: self.N], glob[self.N:]
+        self.clipped += float(np.abs(delta).sum())
+        fix = np.where(norm > 0, delta / np.where(norm > 0, norm, 1.0), 0.0)
+        return out[:, : self.N - 1] + g[:, : self.N - 1] * fix[: self.N - 1]

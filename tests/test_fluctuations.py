@@ -1,0 +1,222 @@
+"""The grains' stochastic species flux (feseg/fluctuations.py): fluctuation-dissipation against
+the binomial count seen through the FE mass matrix, zero mean, conservation and bounds, the
+hash's statistics, and reproducibility (two ranks = one rank, resume = uninterrupted)."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+from mpi4py import MPI
+
+import dolfinx.fem.petsc
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+
+from benchmarks.fluctuation_dissipation import (
+    D_FDT,
+    S_FDT,
+    TAU_FDT,
+    Recorded,
+    fdt_config,
+    periodic_mass,
+    second_moments,
+)
+from feseg.cross_section import CrossSectionModel
+from feseg.fluctuations import gaussian_hash
+from feseg.mixture_flow import NewtonianMixture
+from feseg.params import ConfigError, load_config
+from feseg.run import simulate
+
+
+def test_gaussian_hash_is_standard_normal_and_keyed():
+    """Mean 0, variance 1, no correlation between neighbouring counters; the same numbers for
+    the same key, others for another seed or event."""
+    c = np.arange(200_000)
+    z = gaussian_hash(3, 7, c)
+    assert abs(z.mean()) < 4.0 / math.sqrt(c.size)
+    assert z.var() == pytest.approx(1.0, abs=4.0 * math.sqrt(2.0 / c.size))
+    assert abs(np.corrcoef(z[:-1], z[1:])[0, 1]) < 4.0 / math.sqrt(c.size)
+    kurt = np.mean(z**4)
+    assert kurt == pytest.approx(3.0, abs=0.1)
+    assert np.array_equal(z[1000:2000], gaussian_hash(3, 7, c[1000:2000]))
+    assert abs(np.corrcoef(z, gaussian_hash(4, 7, c))[0, 1]) < 0.02
+    assert abs(np.corrcoef(z, gaussian_hash(3, 8, c))[0, 1]) < 0.02
+
+
+def test_impulse_covariance_is_the_discrete_fluctuation_dissipation():
+    """<r r^T> = 2 D s tau K_r for the impulse's right-hand side r = M_r df (ell = 0): the
+    discrete fluctuation-dissipation condition for M df = -D K f dt + dW, whose stationary
+    covariance is then s M_r^{-1}. 1500 draws: the diagonal within 4 standard errors of the
+    sample variance, on average to 1.5 %."""
+    cfg = fdt_config(1.0)
+    physics = functools.partial(NewtonianMixture, diffusivity=D_FDT)
+    m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="t_fdt_cov_", physics=physics)
+    m.set_initial_state(cfg)
+    x = m.w.x.array.copy()
+    Vf = m.fluctuations.Vf
+    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
+    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
+    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
+            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u), ufl.grad(v)))]
+    for A in mats:
+        A.assemble()
+    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
+    _, P = periodic_mass(m)
+    n = 1500
+    R = np.array([P.T @ (Md @ m.fluctuations.increment(x, j)) for j in range(1, n + 1)])
+    ratio = (R**2).mean(axis=0) / np.diag(2.0 * D_FDT * S_FDT * TAU_FDT * (P.T @ Kd @ P))
+    assert np.all(np.abs(ratio - 1.0) < 4.0 * math.sqrt(2.0 / n)), ratio
+    assert abs(ratio.mean() - 1.0) < 0.015
+    assert np.allclose(R.sum(axis=1), 0.0, atol=1e-12 * np.abs(R).max())  # conservative
+    for A in mats:
+        A.destroy()
+
+
+def test_fluctuation_dissipation_binomial_through_the_mass_matrix():
+    """No flow, constant D, from a draw of the stationary distribution: after 200 time units
+    (2000 impulses) the variance of every cell average and of the Fourier modes with
+    1.5 <= |k| <= 3.2 is still the binomial count s c^T M^{-1} c, s = f (1 - f) / (n L_x): the
+    cells' mean within 10 %, each cell within 30 % (slow modes, few independent samples), the
+    modes' mean within 10 % (single cells are dominated by the slow modes, with few
+    independent samples in this time: benchmarks.fluctuation_dissipation runs it 10x longer).
+    The cells see the mass matrix: their prediction is 0.85 s / |K|."""
+    res = simulate(fdt_config(200.0), None, comm=MPI.COMM_SELF, prefix="t_fdt_",
+                   model_class=Recorded)
+    m = res.model
+    ratio, pred, ks = second_moments(m)
+    cells, modes = ratio[ks == 0], ratio[ks > 0]
+    assert abs(cells.mean() - 1.0) < 0.10, cells
+    assert abs(modes.mean() - 1.0) < 0.10, modes
+    assert np.all(pred[ks == 0] < 0.9 * S_FDT)  # |K| = 1: below the naive s / |K|
+    mean = np.array([r["mean_f_a"] for r in res.rows])
+    assert np.max(np.abs(mean - mean[0])) < 1e-12  # every impulse conserves
+    assert m.fluctuations.clipped == 0.0  # f stays far inside [0, 1] at this L_x
+
+
+def test_correlation_length_is_the_helmholtz_filter():
+    """With ell > 0 the impulse solves (M + ell^2 K) df_ell = M df_0 on the periodic space for
+    the same draw (df_0 the white impulse), to round-off; the filter takes energy out of it
+    (|df_ell|_M < |df_0|_M) and keeps its inventory; the controller's smoothed error obeys the
+    same identity."""
+    physics = functools.partial(NewtonianMixture, diffusivity=D_FDT)
+    models = []
+    for ell in (0.5, 0.0):
+        cfg = fdt_config(1.0, ell=ell)
+        m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix=f"t_fdt_ell{ell:g}_", physics=physics)
+        m.set_initial_state(cfg)
+        models.append(m)
+    m, m0 = models
+    df = m.fluctuations.increment(m.w.x.array.copy(), 5)
+    df0 = m0.fluctuations.increment(m0.w.x.array.copy(), 5)
+    Vf = m.fluctuations.Vf
+    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
+    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
+    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
+            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u), ufl.grad(v)))]
+    for A in mats:
+        A.assemble()
+    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
+    _, P = periodic_mass(m)
+    lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ df), P.T @ (Md @ df0)
+    assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
+    assert df @ Md @ df < 0.5 * (df0 @ Md @ df0)
+    assert abs(np.sum(Md @ df)) < 1e-12 * np.abs(Md @ df).sum()
+    e = np.sin(np.arange(df.size) * 0.7)  # any error vector, made periodic by P
+    e = P @ (P.T @ e) / np.maximum(P @ (P.T @ np.ones_like(e)), 1.0)
+    es = m.fluctuations.smoothed_error(e)
+    lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ es), P.T @ (Md @ e)
+    assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
+    assert m0.fluctuations.smoothed_error(e) is e  # white noise: the raw error
+    for A in mats:
+        A.destroy()
+
+
+def _granular_config(initial: str, t_end: float, seed: int, enabled: bool = True,
+                     **numerics) -> object:
+    """A small flowing granular section (8 x 8 d, 1 d cells, Bagnold start)."""
+    return load_config({
+        "domain": {"kind": "cross-section", "width": 8.0},
+        "chute": {"h_min": 8.0},
+        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                    "composition": [0.5, 0.5], "initial": initial,
+                    "initial_velocity": "bagnold"},
+        "rheology": {"pressure_min": 0.5},
+        "numerics": {"cells": 8, "cells_z": 8, "t_end": t_end, "bounds_tolerance": 5e-3,
+                     "jacobian_lag": 10, "jacobian_lag_persists": True, "snes_rtol": 1e-6,
+                     **numerics},
+        "fluctuations": {"enabled": enabled, "seed": seed, "length_x": 4.0},
+        "output": {"progress_every_s": 0.0, "every": 2.0, "checkpoint_every": 4.0,
+                   "checkpoint_wall_s": 0.0, "xdmf_every": 100.0,
+                   "profile_times": [10.0]}})
+
+
+def test_noise_has_zero_mean():
+    """An ensemble of noisy well-mixed flowing sections has the noise-free run's y_com within
+    three standard errors, while each member differs from it by more than round-off."""
+    ref = simulate(_granular_config("mixed", 10.0, 0, enabled=False), None,
+                   comm=MPI.COMM_SELF, prefix="t_fl_ref_").rows[-1]["ycom_light"]
+    vals = [simulate(_granular_config("mixed", 10.0, s), None, comm=MPI.COMM_SELF,
+                     prefix="t_fl_ens_").rows[-1]["ycom_light"] for s in range(6)]
+    dev = np.array(vals) - ref
+    se = dev.std(ddof=1) / math.sqrt(dev.size)
+    print("zero mean: deviations", dev, "standard error", se)
+    assert np.all(np.abs(dev) > 1e-6)
+    assert abs(dev.mean()) < 3.0 * se
+
+
+def test_light_near_base_conserves_and_stays_in_bounds(outdir):
+    """A layered start (the overshoot case: pure layers next to a sharp interface): every
+    species' inventory to round-off, f within the bounds tolerance, the clipped inventory
+    counted; and a resumed run gives the uninterrupted one."""
+    cfg = _granular_config("light-near-base", 12.0, 3)
+    full = simulate(cfg, outdir / "full", comm=MPI.COMM_SELF, prefix="t_fl_lnb_")
+    mean = np.array([r["mean_f_light"] for r in full.rows])
+    assert np.max(np.abs(mean - 0.5)) < 1e-11
+    assert min(r["f_min"] for r in full.rows) > -5e-3
+    assert max(r["f_max"] for r in full.rows) < 1 + 5e-3
+    assert full.model.fluctuations.impulses == 6
+    assert full.rows[-1]["amp_light_1"] > 1e-7  # the noise seeds the cross-slope modes
+    steps_at_6 = next(r["steps"] for r in full.rows if r["t"] >= 6.0)
+    part = simulate(cfg, outdir / "part", comm=MPI.COMM_SELF, prefix="t_fl_lnb_",
+                    stop_after_steps=int(steps_at_6) + 1)
+    assert 6.0 < part.t < 12.0
+    res = simulate(cfg, outdir / "part", comm=MPI.COMM_SELF, prefix="t_fl_lnb_", resume=True)
+    a, b = full.rows[-1], res.rows[-1]
+    for key in ("ycom_light", "amp_light_1", "v_rms_plane", "f_min", "steps"):
+        assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-14), key
+
+
+@pytest.mark.mpi
+def test_two_ranks_give_the_serial_noisy_run():
+    """The noise is drawn by original cell index: 2 ranks give the serial run to 1e-8."""
+    world = MPI.COMM_WORLD
+    cfg = _granular_config("light-near-base", 8.0, 5)
+    ref = simulate(cfg, None, comm=MPI.COMM_SELF, prefix="t_fl_ser_") if world.rank == 0 \
+        else None
+    par = simulate(cfg, None, comm=world, prefix="t_fl_par_")
+    if world.rank == 0:
+        assert len(par.rows) == len(ref.rows)
+        for a, b in zip(ref.rows, par.rows, strict=True):
+            for key in ("steps", "v_rms_plane", "ycom_light", "amp_light_1", "f_min"):
+                assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+        assert par.model.fluctuations.clipped == pytest.approx(
+            ref.model.fluctuations.clipped, rel=1e-8, abs=1e-14)
+
+
+@pytest.mark.parametrize("over, key", [
+    ({"fluctuations": {"enabled": True}}, "fluctuations.enabled"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"interval": 0.0}},
+     "fluctuations.interval"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"length_x": -1.0}},
+     "fluctuations.length_x"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"correlation_length": 50.0}},
+     "fluctuations.correlation_length"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"seed": 1.5}},
+     "fluctuations.seed")])
+def test_bad_fluctuation_input_names_the_key(binary, over, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config({**binary, **over})
+
