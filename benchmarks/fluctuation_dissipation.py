@@ -3,9 +3,9 @@ the stochastic flux in a periodic cross-section, against the binomial count seen
 mass matrix.
 
 Two species of equal density (no flow) in a 4 x 16 d periodic section of 1 d Q2 cells, constant
-D = 0.038 (the Newtonian mixture's diffusivity), L_x = 2000 d (f stays far inside [0, 1], so the
-bounds projection never acts), white noise (ell = 0) in impulses every tau = 0.1 at fixed
-steps of 0.1. The run starts from a draw of the predicted stationary distribution
+D = 0.03 (the Newtonian mixture's diffusivity), L_x = 2000 d (f stays far inside [0, 1], so the
+bounds projection never acts), white noise (ell = 0) in impulses every tau = 0.125 at fixed
+steps of 0.125. The run starts from a draw of the predicted stationary distribution
 f = 1/2 + N(0, s M_r^{-1}), s = f (1 - f) / (n L_x), and records every accepted state at an
 impulse time (before its kick: for BDF2 with the shifted history that sample is within 2 % of
 the stationary variance up to lambda tau = 0.3, and the fastest mode here has lambda tau = 0.3).
@@ -43,7 +43,7 @@ from feseg.run import simulate
 # pure diffusion in a 4 x 16 d periodic section of 1 d cells: the fastest discrete mode decays
 # at lambda_max ~ D 79, so lambda_max tau = 0.3, where the pre-impulse variance of the scheme is
 # within 2 % of the stationary one (a scalar BDF2 recurrence with the shifted history)
-D_FDT, LX_FDT, TAU_FDT, W_FDT = 0.038, 2000.0, 0.1, 16.0
+D_FDT, LX_FDT, TAU_FDT, W_FDT = 0.03, 2000.0, 0.125, 16.0
 S_FDT = 0.25 * GRAIN_VOLUME / LX_FDT  # f (1 - f) / (n L_x), n = phi / V_p, phi = 1
 
 

@@ -47,8 +47,12 @@ own diffusivity, so a layer at rest is quiet until it flows.
   mixed nodes in proportion to m_a f_a (1 - f_a), so every species is conserved to round-off.
   The clipped inventory is counted (``clipped``).
 * Reproducible and partition-independent: the Wiener increments are a counter-based hash of
-  (seed, j, original cell index, quadrature point, component, species), so 1 and 2 ranks and a
-  resumed run draw the same numbers.
+  (seed, interval, original cell index, quadrature point, component, species), so 1 and 2
+  ranks and a resumed run draw the same numbers.
+* One Brownian path at every time resolution: tau = 64 / 2^k, and the increments of the
+  intervals at k + 1 split those at k (Levy's construction, :func:`brownian_increment`), so a
+  run at tau / 2 resolves the same noise as the run at tau: the time-resolution study is paired,
+  member by member.
 """
 
 from __future__ import annotations
@@ -70,7 +74,8 @@ GRAIN_VOLUME = math.pi / 6.0
 #: the packing fraction below which the number density of the noise amplitude is held
 PHI_FLOOR = 0.3
 
-__all__ = ["GRAIN_VOLUME", "Fluctuations", "gaussian_hash"]
+__all__ = ["BROWNIAN_BASE", "GRAIN_VOLUME", "Fluctuations", "brownian_increment",
+           "gaussian_hash", "interval_level"]
 
 _M64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 
@@ -97,6 +102,35 @@ def gaussian_hash(seed: int, event: int, counters: np.ndarray) -> np.ndarray:
     return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * math.pi * u2)
 
 
+#: the coarsest noise interval: ``fluctuations.interval`` is BROWNIAN_BASE / 2^k, and the
+#: increments of every k refine one Brownian path (halving the interval resolves the same noise)
+BROWNIAN_BASE = 64.0
+
+
+def interval_level(tau: float) -> int:
+    """k with tau = BROWNIAN_BASE / 2^k (0 <= k <= 30); ValueError if tau is not of that form."""
+    k = round(math.log2(BROWNIAN_BASE / tau))
+    if not 0 <= k <= 30 or abs(BROWNIAN_BASE / 2.0**k - tau) > 1e-12 * tau:
+        raise ValueError(f"{tau!r} is not {BROWNIAN_BASE:g} / 2^k for an integer 0 <= k <= 30")
+    return k
+
+
+def brownian_increment(seed: int, m: int, level: int, counters: np.ndarray) -> np.ndarray:
+    """Normalised Wiener increments n = dW / sqrt(tau) of interval m = [m tau, (m + 1) tau),
+    tau = BROWNIAN_BASE / 2^level, for the independent paths ``counters``: N(0, 1) each, and
+    the same path at every level. Levy's construction: the interval at level 0 draws
+    n_0 ~ N(0, 1); each halving splits its parent as n = (n_parent +- z) / sqrt(2) with a fresh
+    z ~ N(0, 1) of the parent, + for the first half and - for the second, so the two halves sum
+    to the parent's increment and are independent of each other."""
+    n = gaussian_hash(seed, m >> level, counters)
+    for ell in range(1, level + 1):
+        parent = m >> (level - ell + 1)
+        z = gaussian_hash(seed, (ell << 48) | parent, counters)
+        sign = -1.0 if (m >> (level - ell)) & 1 else 1.0
+        n = (n + sign * z) / math.sqrt(2.0)
+    return n
+
+
 class Fluctuations:
     """The stochastic species flux of a cross-section or box model (module docstring)."""
 
@@ -107,6 +141,7 @@ class Fluctuations:
         fl = cfg.sections["fluctuations"]
         self.model, self.comm, self.N = model, model.comm, model.N
         self.tau, self.seed = float(fl["interval"]), int(fl["seed"])
+        self.level = interval_level(self.tau)
         self.ell = float(fl["correlation_length"])
         # the section is an x-average over length_x; the box resolves x
         self.length_x = float(fl["length_x"]) if "x" not in model.MESH_AXES else 1.0
@@ -211,13 +246,14 @@ class Fluctuations:
         return j if j >= 1 and abs(t - j * self.tau) <= 1e-9 * max(1.0, abs(t)) else None
 
     def draw(self, j: int) -> None:
-        """Fill xi_k with the Wiener increments of interval j: N(0, tau / w_q) per quadrature
-        value, w_q the physical weight at the current height."""
+        """Fill xi_k with the Wiener increments of the impulse at t_j = j tau, the noise of
+        [(j - 1) tau, j tau) (:func:`brownian_increment`): N(0, tau / w_q) per quadrature value,
+        w_q the physical weight at the current height."""
         wq = fem.assemble_vector(self._w_form).array[self._qidx]
         scale = np.sqrt(self.tau / wq)
         stride = self.n_cells_global * self.nq * self.gdim
         for k, xk in enumerate(self.xi):
-            z = gaussian_hash(self.seed, j, self._base + k * stride)
+            z = brownian_increment(self.seed, j - 1, self.level, self._base + k * stride)
             xk.x.array[self._qidx] = z * scale
             xk.x.scatter_forward()
 

@@ -523,7 +523,12 @@ def _validate_fluctuations(merged: dict) -> None:
         raise ConfigError("fluctuations.enabled", "needs at least two species")
     _num(merged, "fluctuations.length_x", 0.0, 1.0e6, open_lo=True)
     _num(merged, "fluctuations.seed", 0.0, 2.0**62, integer=True)
-    _num(merged, "fluctuations.interval", 0.0, 100.0, open_lo=True)
+    _num(merged, "fluctuations.interval", 0.0, 64.0, open_lo=True)
+    tau = merged["fluctuations"]["interval"]
+    k = round(math.log2(64.0 / tau))
+    if abs(64.0 / 2.0**k - tau) > 1e-12 * tau or k > 30:
+        raise ConfigError("fluctuations.interval", f"must be 64 / 2^k (64, 32, ..., 2, 1, 0.5, "
+                          f"0.25, ...: the refinements of one Brownian path; got {tau!r})")
     _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
 
 

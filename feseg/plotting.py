@@ -61,6 +61,22 @@ def concentration_label(name: str, names: list[str] | None = None) -> str:
     return f"{name} concentration $f_{sym if len(sym) == 1 else '{' + sym + '}'}$"
 
 
+#: the seed paper's species colours (its DEM snapshots): light blue, medium red, heavy green
+SPECIES_COLOURS = {"light": "tab:blue", "medium": "tab:red", "heavy": "tab:green"}
+
+
+def species_colour(name: str, names: list[str]) -> str:
+    """The paper's colour of a species: by name (light, medium, heavy), else by its place in
+    ``names`` (lightest first: blue, red, green, then matplotlib's cycle)."""
+    if name in SPECIES_COLOURS:
+        return SPECIES_COLOURS[name]
+    order = ["tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown"]
+    i = names.index(name) if name in names else 0
+    if len(names) == 2 and i == 1:
+        return "tab:green"  # a binary's heavier species is the paper's green
+    return order[i % len(order)]
+
+
 def time_colours(n: int) -> list[Any]:
     """One colour per profile time, dark (early) to light (late), from :data:`CMAP` (without
     its last, pale-yellow fifth, which does not show on white)."""
@@ -158,14 +174,17 @@ def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
     return written
 
 
-def _pyplot() -> Any:
-    """matplotlib.pyplot on the non-interactive Agg backend."""
+def pyplot() -> Any:
+    """matplotlib.pyplot on the non-interactive Agg backend (for demos and benchmarks too)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
+
+
+_pyplot = pyplot  # the name the package's own figures use
 
 
 def _save(fig: Any, path: Path, dpi: int, metadata: dict[str, str] | None = None) -> list[Path]:
@@ -327,7 +346,7 @@ def _centre_of_mass_figure(cols: dict[str, np.ndarray], names: list[str], path: 
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     for n in names:
         if f"ycom_{n}" in cols:
-            ax.plot(t, cols[f"ycom_{n}"], label=n)
+            ax.plot(t, cols[f"ycom_{n}"], color=species_colour(n, names), label=n)
     if "h" in cols:
         ax.plot(t, cols["h"], "k--", lw=1.0, label=r"$h$")
         ax.plot(t, 0.5 * cols["h"], color="0.5", ls=":", lw=1.0, label=r"$h/2$")

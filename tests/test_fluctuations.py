@@ -25,7 +25,7 @@ from benchmarks.fluctuation_dissipation import (
     second_moments,
 )
 from feseg.cross_section import CrossSectionModel
-from feseg.fluctuations import gaussian_hash
+from feseg.fluctuations import brownian_increment, gaussian_hash, interval_level
 from feseg.mixture_flow import NewtonianMixture
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
@@ -44,6 +44,24 @@ def test_gaussian_hash_is_standard_normal_and_keyed():
     assert np.array_equal(z[1000:2000], gaussian_hash(3, 7, c[1000:2000]))
     assert abs(np.corrcoef(z, gaussian_hash(4, 7, c))[0, 1]) < 0.02
     assert abs(np.corrcoef(z, gaussian_hash(3, 8, c))[0, 1]) < 0.02
+
+
+def test_brownian_increments_refine_one_path():
+    """Levy's construction: at every level the increments are N(0, 1) (normalised by sqrt(tau))
+    and independent of their sibling, and two halves sum to their parent's increment, so a run
+    at tau / 2 resolves the same Brownian path as one at tau."""
+    c = np.arange(50_000)
+    for level, m in ((0, 3), (5, 21), (7, 100)):
+        parent = brownian_increment(9, m, level, c)
+        a = brownian_increment(9, 2 * m, level + 1, c)
+        b = brownian_increment(9, 2 * m + 1, level + 1, c)
+        assert np.allclose(np.sqrt(0.5) * (a + b), parent, rtol=0, atol=1e-12)
+        for z in (a, b):
+            assert z.var() == pytest.approx(1.0, abs=4.0 * math.sqrt(2.0 / c.size))
+        assert abs(np.corrcoef(a, b)[0, 1]) < 4.0 / math.sqrt(c.size)
+    assert interval_level(2.0) == 5 and interval_level(64.0) == 0
+    with pytest.raises(ValueError):
+        interval_level(0.1)
 
 
 def test_impulse_covariance_is_the_discrete_fluctuation_dissipation():
@@ -77,7 +95,7 @@ def test_impulse_covariance_is_the_discrete_fluctuation_dissipation():
 
 def test_fluctuation_dissipation_binomial_through_the_mass_matrix():
     """No flow, constant D, from a draw of the stationary distribution: after 200 time units
-    (2000 impulses) the variance of every cell average and of the Fourier modes with
+    (1600 impulses) the variance of every cell average and of the Fourier modes with
     1.5 <= |k| <= 3.2 is still the binomial count s c^T M^{-1} c, s = f (1 - f) / (n L_x): the
     cells' mean within 10 %, each cell within 30 % (slow modes, few independent samples), the
     modes' mean within 10 % (single cells are dominated by the slow modes, with few
@@ -184,9 +202,12 @@ def test_light_near_base_conserves_and_stays_in_bounds(outdir):
                     stop_after_steps=int(steps_at_6) + 1)
     assert 6.0 < part.t < 12.0
     res = simulate(cfg, outdir / "part", comm=MPI.COMM_SELF, prefix="t_fl_lnb_", resume=True)
+    # the same draws after the restart; the chord method's Jacobian starts fresh there, so the
+    # Newton iterates (converged to snes_rtol = 1e-6) differ below that tolerance
     a, b = full.rows[-1], res.rows[-1]
-    for key in ("ycom_light", "amp_light_1", "v_rms_plane", "f_min", "steps"):
-        assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-14), key
+    assert b["steps"] == a["steps"]
+    for key in ("ycom_light", "amp_light_1", "v_rms_plane", "f_min"):
+        assert b[key] == pytest.approx(a[key], rel=1e-7, abs=1e-12), key
 
 
 @pytest.mark.mpi
@@ -209,6 +230,8 @@ def test_two_ranks_give_the_serial_noisy_run():
 @pytest.mark.parametrize("over, key", [
     ({"fluctuations": {"enabled": True}}, "fluctuations.enabled"),
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"interval": 0.0}},
+     "fluctuations.interval"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"interval": 3.0}},
      "fluctuations.interval"),
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"length_x": -1.0}},
      "fluctuations.length_x"),
