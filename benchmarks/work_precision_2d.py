@@ -92,6 +92,17 @@ VARIANTS: dict[str, dict[str, object]] = {  # in the order they run (cheap first
     "m48_galerkin": {"numerics.stabilisation": "none"},
     "m48_tol1e-4": {"numerics.v_rtol": 1e-4, "numerics.f_atol": 1e-4},
     "m12": {"numerics.cells": 12, "numerics.cells_z": 10},
+    # the time error: the former criterion tighter, and the in-plane velocity's relative
+    # tolerance (numerics.plane_rtol) that follows the instability while it is small
+    "m24_tol1e-5": {"numerics.cells": 24, "numerics.cells_z": 20,
+                    "numerics.v_rtol": 1e-5, "numerics.f_atol": 1e-5},
+    "m24_plane1e-3": {"numerics.cells": 24, "numerics.cells_z": 20,
+                      "numerics.plane_rtol": 1e-3},
+    "m24_plane3e-4": {"numerics.cells": 24, "numerics.cells_z": 20,
+                      "numerics.plane_rtol": 3e-4},
+    "m24_plane1e-4": {"numerics.cells": 24, "numerics.cells_z": 20,
+                      "numerics.plane_rtol": 1e-4, "numerics.v_rtol": 1e-4,
+                      "numerics.f_atol": 1e-4},
 }
 
 #: the same for every run: to t = 520, no XDMF, few profiles, no checkpoints, and the demo

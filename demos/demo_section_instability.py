@@ -87,11 +87,14 @@ def run(config, key, t_end, extra=()):
 # ## 1. The column's linear stability
 #
 # σ(λ) of the binary light-near-base column (started from rest, as the 2D runs) at
-# t = 50–300. Only λ = 20 d (mode 1) and 10 d (mode 2) fit the DEM's box.
+# t = 50–300. Only λ = 20 d (mode 1) and 10 d (mode 2) fit the DEM's box. The column takes the
+# section's lid floor p_min = 0.5, so that theory and section compare like with like (the
+# column's default 1e-3 gives σ(20 d) 3.5 % higher at t = 100).
 
 # +
 cfg_1d = load_config(ct.CONFIGS / "binary_r2_25deg_light_near_base.toml",
-                     ["numerics.cells=48", "output.progress_every_s=0"])
+                     ["numerics.cells=48", "output.progress_every_s=0",
+                      "rheology.pressure_min=0.5"])
 base_times = [100.0, 200.0, 300.0] if ct.FAST else [50.0, 100.0, 150.0, 200.0, 250.0, 300.0]
 lams = np.geomspace(5.0, 100.0, 9 if ct.FAST else 25)
 I200 = base_times.index(200.0)

@@ -55,6 +55,8 @@ from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem
 
 MESH_AXES = ("y", "z")
 VELOCITY_AXES = ("x", "y", "z")
+#: the in-plane speed below which numerics.plane_rtol measures absolutely (sqrt(g d))
+PLANE_FLOOR = 1.0e-6
 
 __all__ = ["CrossSectionModel", "reason_name", "section_mesh"]
 
@@ -229,14 +231,34 @@ class CrossSectionModel(SteppedModelMixin):
         return mu_w * P * ufl.dot(u, w_u) / slip * self.ds_walls
 
     def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
-        """The stepper's scaled error (:meth:`feseg.chute.SteppedModelMixin.error_norm`); with
-        fluctuations, the species error seen through their filter
-        (:meth:`feseg.fluctuations.Fluctuations.smoothed_error`)."""
+        """The stepper's scaled error (:meth:`feseg.chute.SteppedModelMixin.error_norm`), and
+        with ``numerics.plane_rtol`` = r > 0 the in-plane velocity's against its own size,
+
+            |e_plane|_inf / (r max(|u_plane|_inf, PLANE_FLOOR)),   u_plane = (u_y, u_z),
+
+        so that the step follows the instability while it is small beside the downslope
+        shear (:meth:`plane_error`). With fluctuations, the species error is seen through
+        their filter (:meth:`feseg.fluctuations.Fluctuations.smoothed_error`) and the in-plane
+        term is off: the velocity answers each kick at once, a jump the steps need not
+        follow (they land on the kicks, every ``fluctuations.interval``)."""
         fl = self.fluctuations
         if fl is not None and fl.error_filter is not None:
             e = e.copy()
             e[fl.f_dofs] = fl.smoothed_error(e[fl.f_dofs])
-        return super().error_norm(e, new)
+        err = super().error_norm(e, new)
+        r = self.cfg["numerics.plane_rtol"]
+        if r > 0.0 and fl is None:
+            err = max(err, self.plane_error(e, new) / r)
+        return err
+
+    def plane_error(self, e: np.ndarray, new: np.ndarray) -> float:
+        """|e_plane|_inf / max(|u_plane|_inf, PLANE_FLOOR) over all ranks (the in-plane
+        components u_y, u_z of the velocity dofs)."""
+        ep = np.abs(e[self.idx_u].reshape(-1, 3)[:, 1:]).max(initial=0.0)
+        up = np.abs(new[self.idx_u].reshape(-1, 3)[:, 1:]).max(initial=0.0)
+        glob = np.empty(2)
+        self.comm.Allreduce(np.array([ep, up], dtype=float), glob, op=MPI.MAX)
+        return float(glob[0] / max(glob[1], PLANE_FLOOR))
 
     def begin_attempt(self, hist: object) -> None:
         """Before each step attempt: the entropy viscosity from the last two accepted states

@@ -74,6 +74,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "dt_max": 200.0,
         "v_rtol": 1.0e-3,
         "f_atol": 1.0e-3,
+        "plane_rtol": 0.0,
         "bounds_tolerance": 1.0e-3,
         "max_rejections": 12,
         "layer_height": "dilatant",
@@ -443,6 +444,7 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.dt_max", 0.0, open_lo=True)
     _num(merged, "numerics.v_rtol", 0.0, 1.0, open_lo=True)
     _num(merged, "numerics.f_atol", 0.0, 1.0, open_lo=True)
+    _num(merged, "numerics.plane_rtol", 0.0, 1.0)
     _num(merged, "numerics.bounds_tolerance", 0.0, 0.5)
     _num(merged, "numerics.max_rejections", 1, 1000, integer=True)
     _choice(merged, "numerics.layer_height")

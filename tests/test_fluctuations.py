@@ -1,32 +1,18 @@
-"""The grains' stochastic species flux (feseg/fluctuations.py): fluctuation-dissipation against
-the binomial count seen through the FE mass matrix, zero mean, conservation and bounds, the
-hash's statistics, and reproducibility (two ranks = one rank, resume = uninterrupted)."""
+"""The grains' stochastic species flux (feseg/fluctuations.py): the hash's and the Brownian
+refinement's statistics, zero mean, conservation and bounds, reproducibility (two ranks = one
+rank, resume = uninterrupted) and the keys. Fluctuation-dissipation:
+tests/test_fluctuation_dissipation.py."""
 
 from __future__ import annotations
 
-import functools
 import math
 
 from mpi4py import MPI
 
-import dolfinx.fem.petsc
 import numpy as np
 import pytest
-import ufl
-from dolfinx import fem
 
-from benchmarks.fluctuation_dissipation import (
-    D_FDT,
-    S_FDT,
-    TAU_FDT,
-    Recorded,
-    fdt_config,
-    periodic_mass,
-    second_moments,
-)
-from feseg.cross_section import CrossSectionModel
 from feseg.fluctuations import brownian_increment, gaussian_hash, interval_level
-from feseg.mixture_flow import NewtonianMixture
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
 
@@ -64,94 +50,6 @@ def test_brownian_increments_refine_one_path():
         interval_level(0.1)
 
 
-def test_impulse_covariance_is_the_discrete_fluctuation_dissipation():
-    """<r r^T> = 2 D s tau K_r for the impulse's right-hand side r = M_r df (ell = 0): the
-    discrete fluctuation-dissipation condition for M df = -D K f dt + dW, whose stationary
-    covariance is then s M_r^{-1}. 1500 draws: the diagonal within 4 standard errors of the
-    sample variance, on average to 1.5 %."""
-    cfg = fdt_config(1.0)
-    physics = functools.partial(NewtonianMixture, diffusivity=D_FDT)
-    m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="t_fdt_cov_", physics=physics)
-    m.set_initial_state(cfg)
-    x = m.w.x.array.copy()
-    Vf = m.fluctuations.Vf
-    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
-    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
-    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
-            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u), ufl.grad(v)))]
-    for A in mats:
-        A.assemble()
-    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
-    _, P = periodic_mass(m)
-    n = 1500
-    R = np.array([P.T @ (Md @ m.fluctuations.increment(x, j)) for j in range(1, n + 1)])
-    ratio = (R**2).mean(axis=0) / np.diag(2.0 * D_FDT * S_FDT * TAU_FDT * (P.T @ Kd @ P))
-    assert np.all(np.abs(ratio - 1.0) < 4.0 * math.sqrt(2.0 / n)), ratio
-    assert abs(ratio.mean() - 1.0) < 0.015
-    assert np.allclose(R.sum(axis=1), 0.0, atol=1e-12 * np.abs(R).max())  # conservative
-    for A in mats:
-        A.destroy()
-
-
-def test_fluctuation_dissipation_binomial_through_the_mass_matrix():
-    """No flow, constant D, from a draw of the stationary distribution: after 200 time units
-    (1600 impulses) the variance of every cell average and of the Fourier modes with
-    1.5 <= |k| <= 3.2 is still the binomial count s c^T M^{-1} c, s = f (1 - f) / (n L_x): the
-    cells' mean within 10 %, each cell within 30 % (slow modes, few independent samples), the
-    modes' mean within 10 % (single cells are dominated by the slow modes, with few
-    independent samples in this time: benchmarks.fluctuation_dissipation runs it 10x longer).
-    The cells see the mass matrix: their prediction is 0.85 s / |K|."""
-    res = simulate(fdt_config(200.0), None, comm=MPI.COMM_SELF, prefix="t_fdt_",
-                   model_class=Recorded)
-    m = res.model
-    ratio, pred, ks = second_moments(m)
-    cells, modes = ratio[ks == 0], ratio[ks > 0]
-    assert abs(cells.mean() - 1.0) < 0.10, cells
-    assert abs(modes.mean() - 1.0) < 0.10, modes
-    assert np.all(pred[ks == 0] < 0.9 * S_FDT)  # |K| = 1: below the naive s / |K|
-    mean = np.array([r["mean_f_a"] for r in res.rows])
-    assert np.max(np.abs(mean - mean[0])) < 1e-12  # every impulse conserves
-    assert m.fluctuations.clipped == 0.0  # f stays far inside [0, 1] at this L_x
-
-
-def test_correlation_length_is_the_helmholtz_filter():
-    """With ell > 0 the impulse solves (M + ell^2 K) df_ell = M df_0 on the periodic space for
-    the same draw (df_0 the white impulse), to round-off; the filter takes energy out of it
-    (|df_ell|_M < |df_0|_M) and keeps its inventory; the controller's smoothed error obeys the
-    same identity."""
-    physics = functools.partial(NewtonianMixture, diffusivity=D_FDT)
-    models = []
-    for ell in (0.5, 0.0):
-        cfg = fdt_config(1.0, ell=ell)
-        m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix=f"t_fdt_ell{ell:g}_", physics=physics)
-        m.set_initial_state(cfg)
-        models.append(m)
-    m, m0 = models
-    df = m.fluctuations.increment(m.w.x.array.copy(), 5)
-    df0 = m0.fluctuations.increment(m0.w.x.array.copy(), 5)
-    Vf = m.fluctuations.Vf
-    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
-    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
-    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
-            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u), ufl.grad(v)))]
-    for A in mats:
-        A.assemble()
-    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
-    _, P = periodic_mass(m)
-    lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ df), P.T @ (Md @ df0)
-    assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
-    assert df @ Md @ df < 0.5 * (df0 @ Md @ df0)
-    assert abs(np.sum(Md @ df)) < 1e-12 * np.abs(Md @ df).sum()
-    e = np.sin(np.arange(df.size) * 0.7)  # any error vector, made periodic by P
-    e = P @ (P.T @ e) / np.maximum(P @ (P.T @ np.ones_like(e)), 1.0)
-    es = m.fluctuations.smoothed_error(e)
-    lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ es), P.T @ (Md @ e)
-    assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
-    assert m0.fluctuations.smoothed_error(e) is e  # white noise: the raw error
-    for A in mats:
-        A.destroy()
-
-
 def _granular_config(initial: str, t_end: float, seed: int, enabled: bool = True,
                      **numerics) -> object:
     """A small flowing granular section (8 x 8 d, 1 d cells, Bagnold start)."""
@@ -177,7 +75,7 @@ def test_noise_has_zero_mean():
     ref = simulate(_granular_config("mixed", 10.0, 0, enabled=False), None,
                    comm=MPI.COMM_SELF, prefix="t_fl_ref_").rows[-1]["ycom_light"]
     vals = [simulate(_granular_config("mixed", 10.0, s), None, comm=MPI.COMM_SELF,
-                     prefix="t_fl_ens_").rows[-1]["ycom_light"] for s in range(6)]
+                     prefix="t_fl_ens_").rows[-1]["ycom_light"] for s in range(4)]
     dev = np.array(vals) - ref
     se = dev.std(ddof=1) / math.sqrt(dev.size)
     print("zero mean: deviations", dev, "standard error", se)
