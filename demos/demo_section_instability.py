@@ -58,7 +58,7 @@ import numpy as np
 
 from feseg.output import read_profiles
 from feseg.params import load_config
-from feseg.plotting import plot_run
+from feseg.plotting import plot_run, species_colour
 from feseg.stability_scan import scan
 from feseg.timeseries import crossing
 
@@ -218,16 +218,54 @@ if ROOT0:
                  "quick segregation in 2D")
 # -
 
-# ## 4. Figure: y_com(t) in 2D, in 1D and the DEM window
+# ## 4. The grains' fluctuations as the only seed
+#
+# The runs above start from a hand-made random interface of 0.1 d, and every amplitude from
+# 0.01 to 1 d crosses inside the DEM window (docs/instability-2d.md §8). With
+# `fluctuations.enabled = true` and no perturbation, the grains' own noise, a stochastic
+# species flux consistent with D = b γ̇ d² for a section that stands for a 20 d long box,
+# seeds the overturn (feseg/fluctuations.py, docs/instability-2d.md §9). One member here, on
+# 1 d cells (the ensemble of 8: `benchmarks.onset_fluctuations`, 402 ± 45). The model's
+# predictions are asserted (conservation, bounds, growth from the noise alone); the DEM's
+# y_com "come close" at t ≈ 350 is a printed comparison.
+
+# +
+NOISE = ["mixture.perturbation={amplitude=0}", "fluctuations.enabled=true",
+         "fluctuations.seed=1", "numerics.bounds_tolerance=0.02"]
+NOISE_MESH = FAST_MESH if ct.FAST else ["numerics.cells=24", "numerics.cells_z=20"]
+T_N = 150.0 if ct.FAST else 600.0
+noisy, wall_n = run("section_binary_r2_25deg_light_near_base.toml", "binary_noise", T_N,
+                    NOISE + NOISE_MESH)
+if ROOT0:
+    tn = noisy["t"]
+    drift = max(abs(noisy[f"mean_f_{n}"] - noisy[f"mean_f_{n}"][0]).max()
+                for n in ("light", "heavy"))
+    checks.check("noise: largest drift of a species' mean", drift, 0.0, 1e-9,
+                 "every kick is conservative")
+    checks.check("noise: f stays within the bounds tolerance", max(
+        -noisy["f_min"].min(), noisy["f_max"].max() - 1.0), -math.inf, 0.02, "the projection")
+    a50 = float(np.interp(50.0, tn, noisy["amp_light_1"]))
+    checks.check("noise: mode 1 grows from the noise alone, amp(t_end) / amp(50)",
+                 noisy["amp_light_1"][-1] / a50, 2.0, math.inf, "the grains seed the instability")
+    cross_n = crossing(tn, noisy["ycom_light"], noisy["ycom_heavy"])
+    ct.say(f"noise-seeded crossing: t = {cross_n:.1f} (seeded 0.1 d: {cross_2d:.1f})")
+    checks.compare("noise: 2D crossing, one member, against the DEM's y_com close at ~350",
+                   cross_n, 300.0, 400.0, "paper section 7; the ensemble's sd is 45", full=True)
+# -
+
+# ## 5. Figure: y_com(t) in 2D, in 1D and the DEM window
 
 # +
 if ROOT0:
     plt = ct.pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     ax = axes[0]
-    for name, c in (("light", "C0"), ("heavy", "C3")):
+    for name in ("light", "heavy"):
+        c = species_colour(name, ["light", "heavy"])
         ax.plot(sec["t"], sec[f"ycom_{name}"], color=c, label=f"{name}, 2D")
         ax.plot(col["t"], col[f"ycom_{name}"], color=c, ls="--", label=f"{name}, 1D")
+        ax.plot(noisy["t"], noisy[f"ycom_{name}"], color=c, ls=":",
+                label=f"{name}, 2D, noise only")
     ax.axvspan(*DEM_WINDOW, color="0.85", label="DEM overturn")
     ax.set_xlim(0, 1000)
     ax.set_xlabel("t")
@@ -235,7 +273,8 @@ if ROOT0:
     ax.set_title("binary, ratio 2")
     ax.legend(fontsize=7)
     ax = axes[1]
-    for name, c in (("light", "C0"), ("medium", "C2"), ("heavy", "C3")):
+    for name in ("light", "medium", "heavy"):
+        c = species_colour(name, ["light", "medium", "heavy"])
         ax.plot(sec3["t"], sec3[f"ycom_{name}"], color=c, label=f"{name}, 2D")
         ax.plot(col3["t"], col3[f"ycom_{name}"], color=c, ls="--")
     ax.axvspan(*DEM_WINDOW, color="0.85")

@@ -108,6 +108,31 @@ def test_light_near_base_conserves_and_stays_in_bounds(outdir):
         assert b[key] == pytest.approx(a[key], rel=1e-7, abs=1e-12), key
 
 
+def test_box_takes_the_3d_noise():
+    """The box resolves x: its noise is the 3D form (no L_x), it keeps the inventory, and it
+    drives the oblique (k_x != 0) modes as well as the rolls."""
+    cfg = load_config({
+        "domain": {"kind": "box", "length": 8.0, "width": 8.0},
+        "chute": {"h_min": 8.0},
+        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
+                    "composition": [0.5, 0.5], "initial": "light-near-base",
+                    "initial_velocity": "bagnold", "interface_width": 2.0},
+        "rheology": {"pressure_min": 0.5},
+        "numerics": {"cells": 4, "cells_z": 4, "cells_x": 2, "t_end": 4.0,
+                     "quadrature_degree": 4, "jacobian_lag": 10, "jacobian_lag_persists": True,
+                     "snes_rtol": 1e-6, "bounds_tolerance": 2e-2},
+        "fluctuations": {"enabled": True, "seed": 2, "length_x": 1000.0},
+        "output": {"progress_every_s": 0.0, "every": 2.0, "profile_times": [],
+                   "xdmf_every": 1e9, "checkpoint_every": 1e9}})
+    res = simulate(cfg, None, comm=MPI.COMM_SELF, prefix="t_fl_box_")
+    fl = res.model.fluctuations
+    assert fl.length_x == 1.0 and fl.gdim == 3 and fl.impulses == 2
+    mean = np.array([r["mean_f_light"] for r in res.rows])
+    assert np.max(np.abs(mean - 0.5)) < 1e-11
+    last = res.rows[-1]
+    assert last["ke_kx_nonzero"] > 0.0 and last["ke_kx0"] > 0.0
+
+
 @pytest.mark.mpi
 def test_two_ranks_give_the_serial_noisy_run():
     """The noise is drawn by original cell index: 2 ranks give the serial run to 1e-8."""
