@@ -15,7 +15,7 @@ the measured second moment about the known mean to s c^T M_r^{-1} c.
     .venv/bin/python -m benchmarks.fluctuation_dissipation            # t = 2000, ~6 min
     .venv/bin/python -m benchmarks.fluctuation_dissipation --t-end 200
 
-``tests/test_fluctuations.py`` runs the same to t = 200 and imports its pieces from here.
+``tests/test_fluctuation_dissipation.py`` runs the same to t = 200 and imports its pieces from here.
 """
 
 from __future__ import annotations

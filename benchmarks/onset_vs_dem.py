@@ -153,6 +153,8 @@ def panel_dispersion(ax, disp: dict, rows: list[dict]) -> None:
                     color="k", ms=4, capsize=3,
                     label=f"2D mode 1, measured ({rates.size} members)")
     ax.set_xscale("log")
+    ax.set_xticks([5, 10, 20, 40, 80], ["5", "10", "20", "40", "80"])
+    ax.minorticks_off()
     ax.set_xlabel(r"wavelength $\lambda/d$ (dotted: $W/n$)")
     ax.set_ylabel(r"growth rate $\sigma\,\sqrt{d/g}$")
     ax.axhline(0.0, color="k", lw=0.5)
@@ -174,6 +176,12 @@ def panel_spacetime(ax, run: Path, title: str) -> object:
     return mesh
 
 
+def _every_fourth(x: np.ndarray) -> np.ndarray:
+    """Nodes on every fourth level of the coordinate x (the arrows' lattice)."""
+    _, idx = np.unique(np.round(x, 6), return_inverse=True)
+    return idx.ravel() % 4 == 0
+
+
 def panel_snapshots(fig, spec, run: Path) -> None:
     """(e) f_light(y, z) at the DEM's times, arrows on one scale with a key."""
     import matplotlib.tri as mtri
@@ -188,9 +196,9 @@ def panel_snapshots(fig, spec, run: Path) -> None:
         ax = fig.add_subplot(spec[j])
         tri = mtri.Triangulation(g["z"], g["y"])
         im = ax.tripcolor(tri, g["f_light"], shading="gouraud", cmap=CMAP, vmin=0, vmax=1)
-        sel = (np.isclose(np.mod(g["z"], 2.0), 0.0) & np.isclose(np.mod(g["y"], 2.0), 0.0))
+        sel = _every_fourth(g["y"]) & _every_fourth(g["z"])
         q = ax.quiver(g["z"][sel], g["y"][sel], g["u_z"][sel], g["u_y"][sel], color="w",
-                      scale=umax * 12, scale_units="width", width=0.008)
+                      scale=umax * 4, scale_units="width", width=0.01)
         ax.set_aspect("equal")
         ax.set_title(f"t = {t:g}", fontsize=8)
         ax.set_xlabel(r"$z/d$", fontsize=8)
@@ -198,7 +206,7 @@ def panel_snapshots(fig, spec, run: Path) -> None:
         if j == 0:
             ax.set_ylabel(r"$y/d$", fontsize=8)
         if j == len(snaps) - 1:
-            ax.quiverkey(q, 0.6, -0.32, key, rf"$|u_{{yz}}| = {key:g}\,\sqrt{{gd}}$",
+            ax.quiverkey(q, 0.3, 1.2, key, rf"$|u_{{yz}}| = {key:g}\,\sqrt{{gd}}$",
                          labelpos="E", fontproperties={"size": 7})
             fig.colorbar(im, ax=ax, label=r"$f_L$", shrink=0.8)
 

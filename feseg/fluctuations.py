@@ -44,8 +44,10 @@ own diffusivity, so a layer at rest is quiet until it flows.
   Near f = 0 and 1 the amplitude vanishes, but a discrete impulse can still overshoot there:
   nodal values the impulse takes below min(0, f_before) or above max(1, f_before) are clipped
   (N species: projected onto the simplex), and the inventory clipped off is returned to the
-  mixed nodes in proportion to m_a f_a (1 - f_a), so every species is conserved to round-off.
-  The clipped inventory is counted (``clipped``).
+  mixed nodes with the noise's own multinomial weights m_a (diag f_a - f_a f_a^T) lam (zero for
+  an absent species and at a pure node; for N = 2 in proportion to m_a f_a (1 - f_a)), scaled
+  down where it would leave the bounds, so every species is conserved to round-off. The
+  clipped inventory is counted (``clipped``; ``lost``: what could not be returned).
 * Reproducible and partition-independent: the Wiener increments are a counter-based hash of
   (seed, interval, original cell index, quadrature point, component, species), so 1 and 2
   ranks and a resumed run draw the same numbers.
@@ -73,6 +75,10 @@ from feseg.periodic import PeriodicLinearProblem, PeriodicMap, lu_options
 GRAIN_VOLUME = math.pi / 6.0
 #: the packing fraction below which the number density of the noise amplitude is held
 PHI_FLOOR = 0.3
+#: rounds of the bounds projection's return of the clipped inventory
+PROJECT_ITERATIONS = 8
+#: a time within this fraction of tau of a kick time is that kick time
+TIME_TOL = 1.0e-6
 
 __all__ = ["BROWNIAN_BASE", "GRAIN_VOLUME", "Fluctuations", "brownian_increment",
            "gaussian_hash", "interval_level"]
@@ -108,10 +114,10 @@ BROWNIAN_BASE = 64.0
 
 
 def interval_level(tau: float) -> int:
-    """k with tau = BROWNIAN_BASE / 2^k (0 <= k <= 30); ValueError if tau is not of that form."""
+    """k with tau = BROWNIAN_BASE / 2^k (0 <= k <= 20); ValueError if tau is not of that form."""
     k = round(math.log2(BROWNIAN_BASE / tau))
-    if not 0 <= k <= 30 or abs(BROWNIAN_BASE / 2.0**k - tau) > 1e-12 * tau:
-        raise ValueError(f"{tau!r} is not {BROWNIAN_BASE:g} / 2^k for an integer 0 <= k <= 30")
+    if not 0 <= k <= 20 or abs(BROWNIAN_BASE / 2.0**k - tau) > 1e-12 * tau:
+        raise ValueError(f"{tau!r} is not {BROWNIAN_BASE:g} / 2^k for an integer 0 <= k <= 20")
     return k
 
 
@@ -175,7 +181,9 @@ class Fluctuations:
             petsc_options=lu_options(self.comm)) if self.ell > 0 else None)
         self._setup_counters()
         self._setup_lumped_mass()
-        self.clipped = 0.0  # inventory clipped off and returned, summed over impulses
+        # this process's counts (not checkpointed): the inventory clipped off and returned,
+        # the part that could not be returned, the kicks applied
+        self.clipped = self.lost = 0.0
         self.impulses = 0
 
     def _impulse_form(self, dv: object, dx: ufl.Measure) -> ufl.Form:
@@ -237,13 +245,26 @@ class Fluctuations:
         return self._e_out.x.array.copy()
 
     def next_time(self, t: float) -> float:
-        """The first impulse time t_j = j tau after t."""
-        return (math.floor(t / self.tau + 1e-9) + 1) * self.tau
+        """The first kick time t_j = j tau after t (t within TIME_TOL tau of a kick time counts
+        as that time, as in :meth:`due`)."""
+        return (math.floor(t / self.tau + TIME_TOL) + 1) * self.tau
 
     def due(self, t: float) -> int | None:
-        """j if t is an impulse time j tau (j >= 1), else None."""
+        """j if t is the kick time j tau (j >= 1, within TIME_TOL tau), else None."""
         j = round(t / self.tau)
-        return j if j >= 1 and abs(t - j * self.tau) <= 1e-9 * max(1.0, abs(t)) else None
+        return j if j >= 1 and abs(t / self.tau - j) <= TIME_TOL else None
+
+    def landing_step(self, t: float, dt: float, t_end: float) -> float:
+        """The step from t: stretched or cut to land on the next kick time when that is closer
+        than 1.001 dt and before t_end (t_end itself is the stepper's). A landing that is
+        much shorter than dt restarts BDF2's step-ratio limit from it (a cost, not an error:
+        the next steps grow again by 2x each)."""
+        t_next = self.next_time(t)
+        if t_next >= t_end - 1e-12 * max(1.0, t_end):
+            return dt
+        if t_next - (t + dt) < 1e-3 * dt:
+            return t_next - t
+        return dt
 
     def draw(self, j: int) -> None:
         """Fill xi_k with the Wiener increments of the impulse at t_j = j tau, the noise of
@@ -289,23 +310,63 @@ class Fluctuations:
         return (after - before).ravel()
 
     def _project(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
-        """Clip what the impulse took out of [min(0, f_before), max(1, f_before)] for all N
-        species and return the clipped inventory of each to its mixed nodes."""
+        """Clip what the kick took out of [min(0, f_before), max(1, f_before)] for all N
+        species (rows back onto sum f = 1), then return each species' clipped inventory
+        delta_i to the mixed nodes with the multinomial weights of the noise itself,
+
+            c_a = w_a * lam - w_a (w_a . lam),   w_a = f_a^+ / sum f_a^+,
+            sum_a m_a c_a = delta  (A lam = delta, A = sum_a m_a (diag w_a - w_a w_a^T)),
+
+        which sum to 0 over the species at every node and vanish for an absent species and at
+        a pure node (for N = 2: c_1 = f (1 - f) delta_1 / sum m f (1 - f)). A correction that
+        would leave the bounds is scaled down and the rest returned again (at most
+        :data:`PROJECT_ITERATIONS` rounds); what cannot be returned is counted in ``lost``."""
+        N, n = self.N, self._n_owned_nodes
         full_b = np.column_stack([before, 1.0 - before.sum(axis=1)])
         full_a = np.column_stack([after, 1.0 - after.sum(axis=1)])
         lo, hi = np.minimum(full_b, 0.0), np.maximum(full_b, 1.0)
         out = np.clip(full_a, lo, hi)
-        s = out.sum(axis=1, keepdims=True)  # back onto sum f = 1 (the simplex for N > 2)
-        out = np.where(np.abs(s - 1.0) > 0.0, out / np.where(s > 0, s, 1.0), out)
+        s = out.sum(axis=1, keepdims=True)
+        out = np.where(s > 0.0, out / np.where(s > 0.0, s, 1.0), out)
         m = self._m_ref * (self.model.h / self._m_h)
-        n = self._n_owned_nodes
-        delta = (m[:n, None] * (full_a[:n] - out[:n])).sum(axis=0)
-        g = np.clip(out * (1.0 - out), 0.0, None)
-        norm = (m[:n, None] * g[:n]).sum(axis=0)
-        loc = np.concatenate([delta, norm])
+        target = self._sum(m[:n, None] * full_a[:n])
+        scale = float(m[:n].sum()) if n else 0.0
+        scale = self.comm.allreduce(scale, op=MPI.SUM)
+        first = True
+        for _ in range(PROJECT_ITERATIONS):
+            delta = target - self._sum(m[:n, None] * out[:n])
+            if first:
+                self.clipped += 0.5 * float(np.abs(delta).sum())
+                first = False
+            if np.abs(delta).max() <= 1e-13 * scale:
+                return out[:, : N - 1]
+            pos = np.clip(out, 0.0, None)
+            w = pos / np.maximum(pos.sum(axis=1, keepdims=True), 1e-300)
+            A = self._sum(np.einsum("a,ai,ij->aij", m[:n], w[:n], np.eye(N))
+                          - np.einsum("a,ai,aj->aij", m[:n], w[:n], w[:n]))
+            lam = np.linalg.lstsq(A, delta, rcond=1e-12)[0]
+            corr = w * lam[None, :] - w * (w @ lam)[:, None]
+            theta = self._step_limit(out, corr, lo, hi)
+            if theta <= 0.0:
+                break
+            out = out + theta * corr
+        rest = target - self._sum(m[:n, None] * out[:n])
+        self.lost += 0.5 * float(np.abs(rest).sum())
+        return out[:, : N - 1]
+
+    def _sum(self, a: np.ndarray) -> np.ndarray:
+        """The sum over owned nodes (axis 0) and over all ranks."""
+        loc = np.ascontiguousarray(a.sum(axis=0), dtype=float)
         glob = np.empty_like(loc)
         self.comm.Allreduce(loc, glob, op=MPI.SUM)
-        delta, norm = glob[: self.N], glob[self.N:]
-        self.clipped += float(np.abs(delta).sum())
-        fix = np.where(norm > 0, delta / np.where(norm > 0, norm, 1.0), 0.0)
-        return out[:, : self.N - 1] + g[:, : self.N - 1] * fix[: self.N - 1]
+        return glob
+
+    def _step_limit(self, out: np.ndarray, corr: np.ndarray, lo: np.ndarray,
+                    hi: np.ndarray) -> float:
+        """The largest theta <= 1 with lo <= out + theta corr <= hi at every node (all
+        ranks)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = np.where(corr > 0.0, (hi - out) / corr, np.inf)
+            down = np.where(corr < 0.0, (lo - out) / corr, np.inf)
+        theta = float(min(1.0, np.min(up, initial=np.inf), np.min(down, initial=np.inf)))
+        return self.comm.allreduce(max(theta, 0.0), op=MPI.MIN)

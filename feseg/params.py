@@ -528,9 +528,20 @@ def _validate_fluctuations(merged: dict) -> None:
     _num(merged, "fluctuations.interval", 0.0, 64.0, open_lo=True)
     tau = merged["fluctuations"]["interval"]
     k = round(math.log2(64.0 / tau))
-    if abs(64.0 / 2.0**k - tau) > 1e-12 * tau or k > 30:
-        raise ConfigError("fluctuations.interval", f"must be 64 / 2^k (64, 32, ..., 2, 1, 0.5, "
-                          f"0.25, ...: the refinements of one Brownian path; got {tau!r})")
+    if abs(64.0 / 2.0**k - tau) > 1e-12 * tau or k > 20:
+        raise ConfigError("fluctuations.interval", f"must be 64 / 2^k, 0 <= k <= 20 (64, 32, "
+                          f"..., 2, 1, 0.5, ...: the refinements of one Brownian path; got "
+                          f"{tau!r})")
+    if fl["enabled"]:
+        t0 = merged["numerics"]["t_start"]
+        if abs(t0 / tau - round(t0 / tau)) > 1e-6:
+            raise ConfigError("numerics.t_start", f"must be a multiple of fluctuations.interval "
+                              f"= {tau:g} with fluctuations (each kick carries one whole "
+                              f"interval's noise; got {t0:g})")
+        if merged["numerics"]["plane_rtol"] > 0.0:
+            raise ConfigError("numerics.plane_rtol", "must be 0 with fluctuations: the in-plane "
+                              "velocity answers every kick at once (the steps land on the "
+                              "kicks instead, docs/instability-2d.md section 9)")
     _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
 
 

@@ -245,10 +245,8 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         dt = min(dt, nu["dt_max"], t_end - t)
         if t_end - (t + dt) < 1e-3 * dt:
             dt = t_end - t
-        if noise is not None:  # land on the next impulse time (feseg.fluctuations)
-            t_next = noise.next_time(t)
-            if t_next - (t + dt) < 1e-3 * dt:
-                dt = t_next - t
+        if noise is not None:
+            dt = noise.landing_step(t, dt, t_end)
         q = stepper.order(hist)
         a = stepper.attempt(hist, dt)
         stats.newton_its += a.its

@@ -26,7 +26,9 @@ from benchmarks.fluctuation_dissipation import (
     second_moments,
 )
 from feseg.cross_section import CrossSectionModel
+from feseg.fluctuations import GRAIN_VOLUME
 from feseg.mixture_flow import NewtonianMixture
+from feseg.params import load_config
 from feseg.run import simulate
 
 
@@ -66,7 +68,7 @@ def test_fluctuation_dissipation_binomial_through_the_mass_matrix():
     cells' mean within 10 %, each cell within 30 % (slow modes, few independent samples), the
     modes' mean within 10 % (single cells are dominated by the slow modes, with few
     independent samples in this time: benchmarks.fluctuation_dissipation runs it 10x longer).
-    The cells see the mass matrix: their prediction is 0.85 s / |K|."""
+    The cells see the mass matrix: their prediction is 0.83 s / |K| on average."""
     res = simulate(fdt_config(200.0), None, comm=MPI.COMM_SELF, prefix="t_fdt_",
                    model_class=Recorded)
     m = res.model
@@ -114,5 +116,56 @@ def test_correlation_length_is_the_helmholtz_filter():
     lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ es), P.T @ (Md @ e)
     assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
     assert m0.fluctuations.smoothed_error(e) is e  # white noise: the raw error
+    for A in mats:
+        A.destroy()
+
+
+def test_impulse_covariance_is_multinomial_for_three_species():
+    """Three species at f = (0.2, 0.3, 0.5) on cells of 0.75 d: <(c.r_i)(c.r_j)> =
+    2 D tau / (n L_x) (f_i delta_ij - f_i f_j) c^T K_r c for the two unknown species and
+    random test vectors c (the cross-covariance -f_i f_j of the multinomial, and the physical
+    quadrature weights of non-unit cells), within 4 standard errors of 800 draws; the mean of
+    every r is zero within 4 standard errors."""
+    cfg = load_config({
+        "domain": {"kind": "cross-section", "width": 6.0, "sides": "periodic"},
+        "chute": {"h_min": 3.0},
+        "mixture": {"names": ["a", "b", "c"], "density_ratios": [1.0, 1.0, 1.0],
+                    "composition": [0.2, 0.3, 0.5]},
+        "numerics": {"cells": 4, "cells_z": 8, "layer_height": "fixed", "adaptive": False,
+                     "dt": TAU_FDT, "t_end": 1.0, "stabilisation": "none"},
+        "fluctuations": {"enabled": True, "length_x": 50.0, "interval": TAU_FDT,
+                         "correlation_length": 0.0, "seed": 3},
+        "output": {"progress_every_s": 0.0, "profile_times": []}})
+    physics = functools.partial(NewtonianMixture, diffusivity=D_FDT)
+    m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="t_fdt_cov3_", physics=physics)
+    m.set_initial_state(cfg)
+    x = m.w.x.array.copy()
+    Vf = m.fluctuations.Vf
+    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
+    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
+    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
+            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u[0]), ufl.grad(v[0])))]
+    for A in mats:
+        A.assemble()
+    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
+    _, P = periodic_mass(m)
+    comp = np.array([0.2, 0.3])
+    n_draw = 800
+    R = np.array([P.T @ (Md @ m.fluctuations.increment(x, j)) for j in range(1, n_draw + 1)])
+    # the blocked species space interleaves the two species: component i is every 2nd dof
+    nodes = P.shape[1] // 2
+    Kn = (P.T @ Kd @ P)[0::2, 0::2]
+    rng = np.random.default_rng(5)
+    s = 2.0 * D_FDT * TAU_FDT * GRAIN_VOLUME / 50.0
+    for c in rng.standard_normal((3, nodes)):
+        ri, rj = R[:, 0::2] @ c, R[:, 1::2] @ c
+        q = float(c @ Kn @ c)
+        pred = s * q * np.array([[comp[0] * (1 - comp[0]), -comp[0] * comp[1]],
+                                 [-comp[0] * comp[1], comp[1] * (1 - comp[1])]])
+        meas = np.cov(np.vstack([ri, rj]), bias=True)
+        se = np.sqrt((np.outer(np.diag(pred), np.diag(pred)) + pred**2) / n_draw)
+        assert np.all(np.abs(meas - pred) < 4.0 * se), (meas, pred)
+    sd = R.std(axis=0)
+    assert np.all(np.abs(R.mean(axis=0)) < 4.0 * sd / math.sqrt(n_draw) + 1e-300)
     for A in mats:
         A.destroy()

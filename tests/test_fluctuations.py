@@ -6,13 +6,15 @@ tests/test_fluctuation_dissipation.py."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 from mpi4py import MPI
 
 import numpy as np
 import pytest
 
-from feseg.fluctuations import brownian_increment, gaussian_hash, interval_level
+from feseg.cross_section import CrossSectionModel
+from feseg.fluctuations import Fluctuations, brownian_increment, gaussian_hash, interval_level
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
 
@@ -64,9 +66,46 @@ def _granular_config(initial: str, t_end: float, seed: int, enabled: bool = True
                      "jacobian_lag": 10, "jacobian_lag_persists": True, "snes_rtol": 1e-6,
                      **numerics},
         "fluctuations": {"enabled": enabled, "seed": seed, "length_x": 4.0},
-        "output": {"progress_every_s": 0.0, "every": 2.0, "checkpoint_every": 4.0,
+        "output": {"progress_every_s": 0.0, "every": 2.0, "checkpoint_every": 3.0,
                    "checkpoint_wall_s": 0.0, "xdmf_every": 100.0,
                    "profile_times": [10.0]}})
+
+
+def _projector(masses: np.ndarray, N: int) -> Fluctuations:
+    """A Fluctuations object with only what its bounds projection needs (lumped masses)."""
+    fl = object.__new__(Fluctuations)
+    fl.N, fl.comm, fl.model = N, MPI.COMM_SELF, SimpleNamespace(h=1.0)
+    fl._m_ref, fl._m_h, fl._n_owned_nodes = np.asarray(masses, float), 1.0, len(masses)
+    fl.clipped = fl.lost = 0.0
+    return fl
+
+
+@pytest.mark.parametrize("N", [2, 3])
+def test_projection_conserves_and_keeps_the_simplex(N):
+    """A kick that takes species out of [0, 1] next to pure and absent nodes: after the
+    projection every node is on the simplex within its bounds, every species' inventory is the
+    kicked one to round-off, an absent species stays absent, and the clipped part is
+    counted (nothing lost)."""
+    rng = np.random.default_rng(4)
+    n = 40
+    before = rng.dirichlet(np.ones(N), size=n)
+    before[:5] = np.eye(N)[0]  # pure nodes of species 0
+    before[5:10, -1] = 0.0  # species N-1 absent there
+    before[5:10] /= before[5:10].sum(axis=1, keepdims=True)
+    kick = rng.normal(0.0, 0.08, size=(n, N))
+    kick -= kick.mean(axis=1, keepdims=True)  # sum_i df_i = 0 at every node
+    kick[:10] *= 0.3  # the kick is small but nonzero near the pure and absent nodes
+    after = before + kick
+    m = rng.uniform(0.5, 1.5, n)
+    fl = _projector(m, N)
+    out = fl._project(before[:, :-1], after[:, :-1])
+    full = np.column_stack([out, 1.0 - out.sum(axis=1)])
+    assert np.all(full >= -1e-14) and np.all(full <= 1 + 1e-14)
+    assert np.allclose(m @ full, m @ after, rtol=0, atol=1e-12)
+    assert fl.clipped > 0.0 and fl.lost == 0.0
+    if N == 3:
+        absent = (before[:, -1] == 0.0) & (full[:, -1] > 1e-14)
+        assert not np.any(absent & (after[:, -1] <= 0.0))
 
 
 def test_noise_has_zero_mean():
@@ -83,22 +122,49 @@ def test_noise_has_zero_mean():
     assert abs(dev.mean()) < 3.0 * se
 
 
+class _Checked(CrossSectionModel):
+    """The section, checking every kick after its projection: inside [min(0, f), max(1, f)]
+    for both species, and conservative."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        apply = self.fluctuations.apply
+        self.kick_violation = self.kick_inventory = 0.0
+
+        def checked(x, j):
+            df = apply(x, j)
+            fb = x[self.fluctuations.f_dofs]
+            fa = fb + df
+            lo, hi = np.minimum(fb, 0.0), np.maximum(fb, 1.0)
+            self.kick_violation = max(self.kick_violation, float(np.max(lo - fa)),
+                                      float(np.max(fa - hi)))
+            m = self.fluctuations._m_ref
+            self.kick_inventory = max(self.kick_inventory, abs(float(m @ df)))
+            return df
+
+        self.fluctuations.apply = checked
+
+
 def test_light_near_base_conserves_and_stays_in_bounds(outdir):
-    """A layered start (the overshoot case: pure layers next to a sharp interface): every
-    species' inventory to round-off, f within the bounds tolerance, the clipped inventory
-    counted; and a resumed run gives the uninterrupted one."""
+    """A layered start (the overshoot case: pure layers next to a sharp interface): every kick
+    stays inside the bounds after its projection and keeps the inventory to round-off, the
+    projection does act (clipped > 0, nothing lost), the run conserves every species; and a
+    run resumed from a checkpoint between two kicks gives the uninterrupted one."""
     cfg = _granular_config("light-near-base", 12.0, 3)
-    full = simulate(cfg, outdir / "full", comm=MPI.COMM_SELF, prefix="t_fl_lnb_")
+    full = simulate(cfg, outdir / "full", comm=MPI.COMM_SELF, prefix="t_fl_lnb_",
+                    model_class=_Checked)
+    fl = full.model.fluctuations
+    assert full.model.kick_violation <= 1e-13
+    assert full.model.kick_inventory < 1e-12
+    assert fl.clipped > 0.0 and fl.lost == 0.0
     mean = np.array([r["mean_f_light"] for r in full.rows])
     assert np.max(np.abs(mean - 0.5)) < 1e-11
-    assert min(r["f_min"] for r in full.rows) > -5e-3
-    assert max(r["f_max"] for r in full.rows) < 1 + 5e-3
-    assert full.model.fluctuations.impulses == 6
+    assert fl.impulses == 6
     assert full.rows[-1]["amp_light_1"] > 1e-7  # the noise seeds the cross-slope modes
-    steps_at_6 = next(r["steps"] for r in full.rows if r["t"] >= 6.0)
+    steps_at_4 = next(r["steps"] for r in full.rows if r["t"] >= 4.0)
     part = simulate(cfg, outdir / "part", comm=MPI.COMM_SELF, prefix="t_fl_lnb_",
-                    stop_after_steps=int(steps_at_6) + 1)
-    assert 6.0 < part.t < 12.0
+                    stop_after_steps=int(steps_at_4))
+    assert 4.0 - 1e-9 <= part.t < 6.0  # its last checkpoint: the first step past t = 3
     res = simulate(cfg, outdir / "part", comm=MPI.COMM_SELF, prefix="t_fl_lnb_", resume=True)
     # the same draws after the restart; the chord method's Jacobian starts fresh there, so the
     # Newton iterates (converged to snes_rtol = 1e-6) differ below that tolerance
@@ -134,6 +200,7 @@ def test_box_takes_the_3d_noise():
 
 
 @pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="needs 2 ranks (the MPI pass)")
 def test_two_ranks_give_the_serial_noisy_run():
     """The noise is drawn by original cell index: 2 ranks give the serial run to 1e-8."""
     world = MPI.COMM_WORLD
@@ -161,7 +228,11 @@ def test_two_ranks_give_the_serial_noisy_run():
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"correlation_length": 50.0}},
      "fluctuations.correlation_length"),
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"seed": 1.5}},
-     "fluctuations.seed")])
+     "fluctuations.seed"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"enabled": True},
+      "numerics": {"t_start": 1.0}}, "numerics.t_start"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"enabled": True},
+      "numerics": {"plane_rtol": 1e-3}}, "numerics.plane_rtol")])
 def test_bad_fluctuation_input_names_the_key(binary, over, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config({**binary, **over})
