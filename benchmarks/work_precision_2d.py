@@ -249,7 +249,7 @@ def add_errors(rows: list[dict]) -> None:
         if isinstance(r.get("newton_its"), float | int):
             r["unknowns"] = unknowns(int(r["cells"]), int(r["cells_z"]), int(r["degree"]))
             r["work_Mdof_its"] = work(r)
-    ref = next((r for r in rows if r["name"] == "ref"), {})
+    ref = time_converged_reference(rows)
     for r in rows:
         if r["name"] == "ref":
             continue
@@ -264,6 +264,36 @@ def add_errors(rows: list[dict]) -> None:
             r["err_t_cross"] = abs(r["t_cross"] - ref["t_cross"])
 
 
+#: the observables a reference gives
+OBSERVABLES = ("sigma_1", "t_cross", "ycom_light@450", "ycom_heavy@450")
+#: the 24 x 20 time-tolerance sequence of the time correction (former criterion, 1e-3..1e-5)
+TIME_SEQUENCE = ("m24", "m24_tol1e-4", "m24_tol1e-5")
+
+
+def richardson_limit(x1: float, x2: float, x3: float) -> float:
+    """The limit of a geometrically converging sequence x1, x2, x3 (equal tolerance ratios):
+    x3 + (x3 - x2) r / (1 - r), r = (x3 - x2) / (x2 - x1); x3 if it does not shrink."""
+    d1, d2 = x2 - x1, x3 - x2
+    r = d2 / d1 if d1 != 0.0 else 1.0
+    return x3 + d2 * r / (1.0 - r) if 0.0 < r < 1.0 else x3
+
+
+def time_converged_reference(rows: list[dict]) -> dict:
+    """The reference converged in space and in time: the 72 x 60 run (``ref``, at the default
+    tolerance) plus the time correction of 24 x 20, the Richardson limit of its tolerance
+    sequence :data:`TIME_SEQUENCE` minus its default-tolerance value (the mesh and time errors
+    taken as additive). The plain ``ref`` if the sequence is not complete."""
+    by = {r["name"]: r for r in rows}
+    ref = dict(by.get("ref", {}))
+    seq = [by.get(n, {}) for n in TIME_SEQUENCE]
+    for k in OBSERVABLES:
+        vals = [r.get(k) for r in seq]
+        if isinstance(ref.get(k), float) and all(isinstance(v, float) and np.isfinite(v)
+                                                 for v in vals):
+            ref[k] = ref[k] + richardson_limit(*vals) - vals[0]
+    return ref
+
+
 def write_rows(rows: list[dict], argv: list[str]) -> None:
     """The CSV, one row per run, sorted in :data:`VARIANTS` order."""
     order = list(VARIANTS)
@@ -272,7 +302,8 @@ def write_rows(rows: list[dict], argv: list[str]) -> None:
     CSV.parent.mkdir(parents=True, exist_ok=True)
     with open(CSV, "w", newline="") as fh:
         fh.write(f"# python -m benchmarks.work_precision_2d {shlex.join(argv)}\n"
-                 f"# case {CONFIG.relative_to(ROOT)} to t = {T_END:g}; errors against 'ref'\n")
+                 f"# case {CONFIG.relative_to(ROOT)} to t = {T_END:g}; errors against ref "
+                 "(72 x 60) plus the time correction of 24 x 20 (time_converged_reference)\n")
         w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
@@ -285,7 +316,8 @@ def family(name: str) -> str:
     if name in ("m12", "m24", "m36", "m48"):
         return "mesh (Q2/Q1/Q2, SUPG, BDF2 1e-3)"
     for key, label in (("q3", "degree 3"), ("quad", "quadrature degree"), ("galerkin", "Galerkin"),
-                       ("tol", "time tolerance"), ("bdf1", "BDF1")):
+                       ("tol", "time tolerance"), ("plane", "in-plane tolerance"),
+                       ("bdf1", "BDF1")):
         if key in name:
             return label
     return "reference"
@@ -300,7 +332,8 @@ def plot(rows: list[dict]) -> None:
     ok = [r for r in rows if r["name"] != "ref" and isinstance(r.get("work_Mdof_its"), float)]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.4))
     marks = dict(zip(["mesh (Q2/Q1/Q2, SUPG, BDF2 1e-3)", "degree 3", "quadrature degree",
-                      "Galerkin", "time tolerance", "BDF1"], "osPD^v", strict=True))
+                      "Galerkin", "time tolerance", "in-plane tolerance", "BDF1"], "osPD^*v",
+                     strict=True))
     keys = (("err_sigma_1", "relative error of the mode-1 growth rate"),
             ("err_ycom@450", "|y_com - y_com,ref| at t = 450 (d)"),
             ("err_t_cross", "|t_cross - t_cross,ref|"))
@@ -319,9 +352,10 @@ def plot(rows: list[dict]) -> None:
         ax.set_xlabel("work: Newton iterations x unknowns (10^6)")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    fig.suptitle("2D binary light-near-base cross-section: error against work (reference "
-                 "72 x 60 cells at the default time tolerance 1e-3: mesh errors only)")
+    axes[0].legend(fontsize=7, loc="center right")
+    fig.suptitle("2D binary light-near-base section: error against work; the reference is "
+                 "converged in space (72 x 60) and in time (24 x 20's 1e-3, 1e-4, 1e-5 limit)",
+                 fontsize=10)
     fig.tight_layout()
     PNG.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(PNG, dpi=120)

@@ -32,6 +32,25 @@ from feseg.params import load_config
 from feseg.run import simulate
 
 
+def _dense_mass_stiffness(m: CrossSectionModel, stiffness_of_first: bool = False) -> tuple:
+    """Dense M and K of the species space on the full (non-periodic) mesh, and P: M_ab = int
+    u_a . v_b, K_ab = int grad u_a : grad v_b (of the first component only if
+    ``stiffness_of_first``)."""
+    Vf = m.fluctuations.Vf
+    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
+    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
+    stiff = (ufl.inner(ufl.grad(u[0]), ufl.grad(v[0])) if stiffness_of_first
+             else ufl.inner(ufl.grad(u), ufl.grad(v)))
+    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
+            for a in (ufl.inner(u, v), stiff)]
+    out = []
+    for A in mats:
+        A.assemble()
+        out.append(A.convert("dense").getDenseArray().copy())
+        A.destroy()
+    return out[0], out[1], periodic_mass(m)[1]
+
+
 def test_impulse_covariance_is_the_discrete_fluctuation_dissipation():
     """<r r^T> = 2 D s tau K_r for the impulse's right-hand side r = M_r df (ell = 0): the
     discrete fluctuation-dissipation condition for M df = -D K f dt + dW, whose stationary
@@ -42,23 +61,13 @@ def test_impulse_covariance_is_the_discrete_fluctuation_dissipation():
     m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="t_fdt_cov_", physics=physics)
     m.set_initial_state(cfg)
     x = m.w.x.array.copy()
-    Vf = m.fluctuations.Vf
-    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
-    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
-    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
-            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u), ufl.grad(v)))]
-    for A in mats:
-        A.assemble()
-    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
-    _, P = periodic_mass(m)
+    Md, Kd, P = _dense_mass_stiffness(m)
     n = 1500
     R = np.array([P.T @ (Md @ m.fluctuations.increment(x, j)) for j in range(1, n + 1)])
     ratio = (R**2).mean(axis=0) / np.diag(2.0 * D_FDT * S_FDT * TAU_FDT * (P.T @ Kd @ P))
     assert np.all(np.abs(ratio - 1.0) < 4.0 * math.sqrt(2.0 / n)), ratio
     assert abs(ratio.mean() - 1.0) < 0.015
     assert np.allclose(R.sum(axis=1), 0.0, atol=1e-12 * np.abs(R).max())  # conservative
-    for A in mats:
-        A.destroy()
 
 
 def test_fluctuation_dissipation_binomial_through_the_mass_matrix():
@@ -97,15 +106,7 @@ def test_correlation_length_is_the_helmholtz_filter():
     m, m0 = models
     df = m.fluctuations.increment(m.w.x.array.copy(), 5)
     df0 = m0.fluctuations.increment(m0.w.x.array.copy(), 5)
-    Vf = m.fluctuations.Vf
-    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
-    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
-    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
-            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u), ufl.grad(v)))]
-    for A in mats:
-        A.assemble()
-    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
-    _, P = periodic_mass(m)
+    Md, Kd, P = _dense_mass_stiffness(m)
     lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ df), P.T @ (Md @ df0)
     assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
     assert df @ Md @ df < 0.5 * (df0 @ Md @ df0)
@@ -116,8 +117,6 @@ def test_correlation_length_is_the_helmholtz_filter():
     lhs, rhs = P.T @ ((Md + 0.25 * Kd) @ es), P.T @ (Md @ e)
     assert np.max(np.abs(lhs - rhs)) < 1e-10 * np.max(np.abs(rhs))
     assert m0.fluctuations.smoothed_error(e) is e  # white noise: the raw error
-    for A in mats:
-        A.destroy()
 
 
 def test_impulse_covariance_is_multinomial_for_three_species():
@@ -140,15 +139,7 @@ def test_impulse_covariance_is_multinomial_for_three_species():
     m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="t_fdt_cov3_", physics=physics)
     m.set_initial_state(cfg)
     x = m.w.x.array.copy()
-    Vf = m.fluctuations.Vf
-    v, u = ufl.TestFunction(Vf), ufl.TrialFunction(Vf)
-    dx = ufl.Measure("dx", domain=m.msh, metadata={"quadrature_degree": 8})
-    mats = [dolfinx.fem.petsc.assemble_matrix(fem.form(a * dx))
-            for a in (ufl.inner(u, v), ufl.inner(ufl.grad(u[0]), ufl.grad(v[0])))]
-    for A in mats:
-        A.assemble()
-    Md, Kd = (A.convert("dense").getDenseArray().copy() for A in mats)
-    _, P = periodic_mass(m)
+    Md, Kd, P = _dense_mass_stiffness(m, stiffness_of_first=True)
     comp = np.array([0.2, 0.3])
     n_draw = 800
     R = np.array([P.T @ (Md @ m.fluctuations.increment(x, j)) for j in range(1, n_draw + 1)])
@@ -167,5 +158,3 @@ def test_impulse_covariance_is_multinomial_for_three_species():
         assert np.all(np.abs(meas - pred) < 4.0 * se), (meas, pred)
     sd = R.std(axis=0)
     assert np.all(np.abs(R.mean(axis=0)) < 4.0 * sd / math.sqrt(n_draw) + 1e-300)
-    for A in mats:
-        A.destroy()
