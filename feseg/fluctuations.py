@@ -69,6 +69,8 @@ import numpy as np
 import ufl
 from dolfinx import fem, la
 
+from feseg.parallel import SimulationError
+from feseg.params import NOISE_BASE_INTERVAL, NOISE_MAX_LEVEL, noise_interval_level
 from feseg.periodic import PeriodicLinearProblem, PeriodicMap, lu_options
 
 #: volume of a grain of diameter d = 1
@@ -108,16 +110,17 @@ def gaussian_hash(seed: int, event: int, counters: np.ndarray) -> np.ndarray:
     return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * math.pi * u2)
 
 
-#: the coarsest noise interval: ``fluctuations.interval`` is BROWNIAN_BASE / 2^k, and the
-#: increments of every k refine one Brownian path (halving the interval resolves the same noise)
-BROWNIAN_BASE = 64.0
+#: the coarsest noise interval (:data:`feseg.params.NOISE_BASE_INTERVAL`)
+BROWNIAN_BASE = NOISE_BASE_INTERVAL
 
 
 def interval_level(tau: float) -> int:
-    """k with tau = BROWNIAN_BASE / 2^k (0 <= k <= 20); ValueError if tau is not of that form."""
-    k = round(math.log2(BROWNIAN_BASE / tau))
-    if not 0 <= k <= 20 or abs(BROWNIAN_BASE / 2.0**k - tau) > 1e-12 * tau:
-        raise ValueError(f"{tau!r} is not {BROWNIAN_BASE:g} / 2^k for an integer 0 <= k <= 20")
+    """k with tau = BROWNIAN_BASE / 2^k (:func:`feseg.params.noise_interval_level`);
+    ValueError if tau is not of that form."""
+    k = noise_interval_level(tau)
+    if k is None:
+        raise ValueError(f"{tau!r} is not {BROWNIAN_BASE:g} / 2^k for an integer "
+                         f"0 <= k <= {NOISE_MAX_LEVEL}")
     return k
 
 
@@ -287,14 +290,10 @@ class Fluctuations:
         self.problem.solve()
         reason = self.problem.solver.getConvergedReason()
         if reason <= 0:
-            from feseg.parallel import SimulationError
-
             raise SimulationError(f"fluctuations: the impulse solve of interval {j} did not "
                                   f"converge (SNES reason {reason})")
         df = self.df.x.array.copy()
         if not self.comm.allreduce(bool(np.all(np.isfinite(df))), op=MPI.LAND):
-            from feseg.parallel import SimulationError
-
             raise SimulationError(f"fluctuations: the impulse of interval {j} (t = "
                                   f"{j * self.tau:.6g}) is not finite")
         return df

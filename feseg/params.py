@@ -513,6 +513,19 @@ def _validate_handoff(merged: dict) -> None:
     _num(merged, "handoff.at", 0.0)
 
 
+#: the coarsest noise interval: ``fluctuations.interval`` is NOISE_BASE_INTERVAL / 2^k, and the
+#: increments of every k refine one Brownian path (halving the interval resolves the same noise)
+NOISE_BASE_INTERVAL = 64.0
+NOISE_MAX_LEVEL = 20
+
+
+def noise_interval_level(tau: float) -> int | None:
+    """k with tau = NOISE_BASE_INTERVAL / 2^k, 0 <= k <= NOISE_MAX_LEVEL; None otherwise."""
+    k = round(math.log2(NOISE_BASE_INTERVAL / tau))
+    ok = 0 <= k <= NOISE_MAX_LEVEL and abs(NOISE_BASE_INTERVAL / 2.0**k - tau) <= 1e-12 * tau
+    return k if ok else None
+
+
 def _validate_fluctuations(merged: dict) -> None:
     """fluctuations.*: the grains' stochastic species flux (:mod:`feseg.fluctuations`)."""
     fl = merged["fluctuations"]
@@ -525,13 +538,12 @@ def _validate_fluctuations(merged: dict) -> None:
         raise ConfigError("fluctuations.enabled", "needs at least two species")
     _num(merged, "fluctuations.length_x", 0.0, 1.0e6, open_lo=True)
     _num(merged, "fluctuations.seed", 0.0, 2.0**62, integer=True)
-    _num(merged, "fluctuations.interval", 0.0, 64.0, open_lo=True)
+    _num(merged, "fluctuations.interval", 0.0, NOISE_BASE_INTERVAL, open_lo=True)
     tau = merged["fluctuations"]["interval"]
-    k = round(math.log2(64.0 / tau))
-    if abs(64.0 / 2.0**k - tau) > 1e-12 * tau or k > 20:
-        raise ConfigError("fluctuations.interval", f"must be 64 / 2^k, 0 <= k <= 20 (64, 32, "
-                          f"..., 2, 1, 0.5, ...: the refinements of one Brownian path; got "
-                          f"{tau!r})")
+    if noise_interval_level(tau) is None:
+        raise ConfigError("fluctuations.interval", f"must be {NOISE_BASE_INTERVAL:g} / 2^k, "
+                          f"0 <= k <= {NOISE_MAX_LEVEL} (64, 32, ..., 2, 1, 0.5, ...: the "
+                          f"refinements of one Brownian path; got {tau!r})")
     if fl["enabled"]:
         t0 = merged["numerics"]["t_start"]
         if abs(t0 / tau - round(t0 / tau)) > 1e-6:
