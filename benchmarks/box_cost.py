@@ -62,6 +62,7 @@ def _config(nx: int, ny: int, nz: int, q: int, min_wavelength: float | None = No
     if min_wavelength is not None:
         cfg["mixture"]["perturbation"]["min_wavelength"] = min_wavelength
     cfg["output"]["progress_every_s"] = 0.0
+    cfg["numerics"]["plane_rtol"] = 0.0  # the controller of these results (STUDY_CONTROLLER)
     return load_config(cfg)
 
 

@@ -65,6 +65,7 @@ from mpi4py import MPI
 
 import numpy as np
 
+from benchmarks import STUDY_CONTROLLER
 from feseg.params import Config, load_config
 
 if TYPE_CHECKING:
@@ -77,7 +78,8 @@ CONFIG = ROOT / "demos" / "configs" / "section_binary_r2_25deg_light_near_base.t
 #: the demo config's until it took the Jacobian lag 10, Newton 1e-6 and quadrature 6 of
 #: docs/work-precision-2d.md. With those, the CI case's sigma moves by 9e-4 relative and its
 #: s / sigma - 1 from -2.36 % to -2.40 %, past the bounds of tests/test_growth_vs_theory.py
-SOLVER = {"numerics.jacobian_lag": 3, "numerics.snes_rtol": 1e-9, "numerics.quadrature_degree": 0}
+SOLVER = {"numerics.jacobian_lag": 3, "numerics.snes_rtol": 1e-9, "numerics.quadrature_degree": 0,
+          **STUDY_CONTROLLER}
 RESULTS = ROOT / "benchmarks" / "results"
 RUNS = ROOT / "out" / "growth_vs_theory"
 FIGURE = ROOT / "docs" / "figures" / "growth_vs_theory.png"

@@ -31,6 +31,7 @@ from mpi4py import MPI
 
 import numpy as np
 
+from benchmarks import STUDY_CONTROLLER
 from feseg.handoff import simulate_hybrid
 from feseg.output import read_csv
 from feseg.params import load_config
@@ -45,7 +46,7 @@ def config(coarse: bool, extra: dict) -> object:
     """The demo section to t = 3000 (1 d cells with ``coarse``), quiet, sparse 2D outputs."""
     over = {"numerics.t_end": 3000.0, "output.progress_every_s": 0.0,
             "output.xdmf_every": 500.0, "output.checkpoint_every": 1e9,
-            "output.profile_times": [500.0, 1000.0, 3000.0], **extra}
+            "output.profile_times": [500.0, 1000.0, 3000.0], **STUDY_CONTROLLER, **extra}
     if coarse:
         # the thin pure-light top layer that forms after the overturn takes f out of [0, 1] by
         # 5e-3 at t = 671 on 1 d cells (the demo's tolerance stops the run there)

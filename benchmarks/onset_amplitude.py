@@ -30,6 +30,7 @@ from mpi4py import MPI
 
 import numpy as np
 
+from benchmarks import STUDY_CONTROLLER
 from feseg.params import load_config
 from feseg.run import simulate
 from feseg.timeseries import crossing
@@ -54,7 +55,7 @@ def run(amplitude: float, seed: int, t_end: float) -> dict:
     """One section run; its crossing and onset times and cost."""
     # bounds: the thin light top layer after the overturn leaves [0, 1] by 5e-3 on 1 d cells
     cfg = load_config(CONFIG, {"numerics.cells": 24, "numerics.cells_z": 20,
-                               "numerics.bounds_tolerance": 2e-2,
+                               "numerics.bounds_tolerance": 2e-2, **STUDY_CONTROLLER,
                                "numerics.t_end": t_end, "output.every": 5.0,
                                "output.progress_every_s": 0.0, "output.profile_times": [],
                                "output.xdmf_every": t_end, "output.checkpoint_every": 1e9,

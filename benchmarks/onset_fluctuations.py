@@ -13,6 +13,8 @@ The members are spread over the MPI ranks (each on one rank).
         --case ternary --seeds 1:4
     .venv/bin/python -m benchmarks.onset_fluctuations --seeds 1:8 --interval 1 --tag tau1
 
+(``--out DIR`` keeps each member's outputs in DIR/seed_<s>, ``--progress S`` prints its progress
+every S seconds: for the box, whose members are slow, docs/instability-2d.md section 9) and
 writes ``benchmarks/results/onset_fluctuations_<tag>.csv`` (one row a member, a header with the
 command) and ``..._<tag>.npz`` (each member's diagnostics every ``output.every``), and prints
 the ensemble's mean and standard deviation.
@@ -67,7 +69,7 @@ def member_config(args: argparse.Namespace, seed: int) -> object:
             "fluctuations.interval": args.interval, "fluctuations.length_x": args.length_x,
             "fluctuations.correlation_length": args.correlation_length,
             "numerics.t_end": args.t_end, "numerics.bounds_tolerance": args.bounds_tolerance,
-            "output.every": args.every, "output.progress_every_s": 0.0,
+            "output.every": args.every, "output.progress_every_s": args.progress,
             "output.profile_times": [], "output.xdmf_every": args.t_end,
             "output.checkpoint_every": 1e9}
     if args.cells:
@@ -84,9 +86,11 @@ def run_member(args: argparse.Namespace, seed: int) -> tuple[dict, dict]:
     """One member: its row of results and its diagnostics series."""
     cfg = member_config(args, seed)
     tic = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
+    keep = Path(args.out) / f"seed_{seed}" if args.out else None
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = str(keep) if keep else scratch
         try:
-            res = simulate(cfg, tmp, comm=MPI.COMM_SELF, progress=False,
+            res = simulate(cfg, tmp, comm=MPI.COMM_SELF, progress=args.progress > 0,
                            prefix=f"onset_fl_{args.case}_")
             stats, why, clipped = res.stats, "", res.model.fluctuations.clipped
         except SimulationError as exc:  # a failed member is a row with its reason
@@ -156,6 +160,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--bounds-tolerance", type=float, default=2e-2)
     ap.add_argument("--set", action="append", default=[], help="KEY=VALUE (numbers or words)")
     ap.add_argument("--tag", default="")
+    ap.add_argument("--out", default="", help="keep each member's output in OUT/seed_<s>")
+    ap.add_argument("--progress", type=float, default=0.0,
+                    help="print progress every this many seconds (0: none)")
     args = ap.parse_args(argv)
     world = MPI.COMM_WORLD
     seeds = parse_seeds(args.seeds)

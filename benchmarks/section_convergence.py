@@ -46,6 +46,7 @@ from mpi4py import MPI
 
 import numpy as np
 
+from benchmarks import STUDY_CONTROLLER
 from feseg.params import load_config
 from feseg.run import Interrupted, SimulationError, simulate
 
@@ -78,7 +79,7 @@ def run_one(ny: int, nz: int, stabilisation: str, velocity: str = "rest",
     c = case(ny, nz, stabilisation, velocity)
     if verbose:
         c["output"]["progress_every_s"] = 30.0
-    cfg = load_config(c)
+    cfg = load_config(c, STUDY_CONTROLLER)
     row: dict = {"cells": ny, "cells_z": nz, "stabilisation": stabilisation,
                  "initial_velocity": velocity}
     t0 = time.perf_counter()

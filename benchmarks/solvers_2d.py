@@ -52,7 +52,9 @@ WORK = Path(os.environ.get("FESEG_SOLVERS_2D", "/tmp/feseg_solvers_2d"))
 PY = str(Path(sys.executable))
 MPIEXEC = str(Path(sys.executable).parent / "mpiexec")
 QUIET = ["--set", "output.xdmf_every=1e9", "--set", "output.profile_times=[]",
-         "--set", "output.progress_every_s=60.0"]
+         "--set", "output.progress_every_s=60.0",
+         # the step controller these results were measured with (benchmarks.STUDY_CONTROLLER)
+         "--set", "numerics.plane_rtol=0"]
 
 #: name -> (linear solver, Jacobian lag, lag persists)
 VARIANTS = {

@@ -44,7 +44,8 @@ BASE = {
                 "composition": [0.5, 0.5], "initial": "light-near-base",
                 "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
     "rheology": {"pressure_min": 0.5},
-    "numerics": {"cells": 12, "cells_z": 10, "t_end": 50.0},
+    # plane_rtol 0: the step controller of these results (benchmarks.STUDY_CONTROLLER)
+    "numerics": {"cells": 12, "cells_z": 10, "t_end": 50.0, "plane_rtol": 0.0},
     "output": {"every": 10.0, "profile_times": [], "xdmf_every": 1e9, "checkpoint_every": 1e9,
                "progress_every_s": 0.0},
 }

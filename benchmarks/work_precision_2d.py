@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import STUDY_CONTROLLER
 from feseg.timeseries import crossing
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,12 +107,14 @@ VARIANTS: dict[str, dict[str, object]] = {  # in the order they run (cheap first
 }
 
 #: the same for every run: to t = 520, no XDMF, few profiles, no checkpoints, and the demo
-#: config's solver settings of the study (Jacobian lag 3, Newton 1e-9, automatic quadrature 8),
+#: config's solver settings of the study (Jacobian lag 3, Newton 1e-9, automatic quadrature 8,
+#: plane_rtol 0),
 #: which the CSV's rows were run with: the config now has lag 10, 1e-6 and 6
 #: (docs/work-precision-2d.md, "The 5-minute demo target")
 COMMON = {"numerics.t_end": T_END, "output.xdmf_every": 1e9, "output.checkpoint_every": 1e9,
           "output.profile_times": "[500.0]", "output.progress_every_s": 30.0,
-          "numerics.jacobian_lag": 3, "numerics.snes_rtol": 1e-9, "numerics.quadrature_degree": 0}
+          "numerics.jacobian_lag": 3, "numerics.snes_rtol": 1e-9, "numerics.quadrature_degree": 0,
+          **STUDY_CONTROLLER}  # plane_rtol 0 unless a variant sets it
 
 
 def command(name: str, ranks: int) -> list[str]:

@@ -74,7 +74,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "dt_max": 200.0,
         "v_rtol": 1.0e-3,
         "f_atol": 1.0e-3,
-        "plane_rtol": 0.0,
+        "plane_rtol": "auto",
         "bounds_tolerance": 1.0e-3,
         "max_rejections": 12,
         "layer_height": "dilatant",
@@ -444,7 +444,8 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.dt_max", 0.0, open_lo=True)
     _num(merged, "numerics.v_rtol", 0.0, 1.0, open_lo=True)
     _num(merged, "numerics.f_atol", 0.0, 1.0, open_lo=True)
-    _num(merged, "numerics.plane_rtol", 0.0, 1.0)
+    if nu["plane_rtol"] != "auto":
+        _num(merged, "numerics.plane_rtol", 0.0, 1.0)
     _num(merged, "numerics.bounds_tolerance", 0.0, 0.5)
     _num(merged, "numerics.max_rejections", 1, 1000, integer=True)
     _choice(merged, "numerics.layer_height")
@@ -513,6 +514,10 @@ def _validate_handoff(merged: dict) -> None:
     _num(merged, "handoff.at", 0.0)
 
 
+#: ``numerics.plane_rtol = "auto"`` in the cross-section and the box: sigma_1 within 0.9 % and
+#: t_cross within 0.3 % of their time-converged values (docs/work-precision-2d.md section 2)
+PLANE_RTOL_AUTO = 1.0e-3
+
 #: the coarsest noise interval: ``fluctuations.interval`` is NOISE_BASE_INTERVAL / 2^k, and the
 #: increments of every k refine one Brownian path (halving the interval resolves the same noise)
 NOISE_BASE_INTERVAL = 64.0
@@ -550,11 +555,22 @@ def _validate_fluctuations(merged: dict) -> None:
             raise ConfigError("numerics.t_start", f"must be a multiple of fluctuations.interval "
                               f"= {tau:g} with fluctuations (each kick carries one whole "
                               f"interval's noise; got {t0:g})")
-        if merged["numerics"]["plane_rtol"] > 0.0:
-            raise ConfigError("numerics.plane_rtol", "must be 0 with fluctuations: the in-plane "
-                              "velocity answers every kick at once (the steps land on the "
-                              "kicks instead, docs/instability-2d.md section 9)")
+        if merged["numerics"]["plane_rtol"] not in ("auto", 0, 0.0):
+            raise ConfigError("numerics.plane_rtol", "must be 0 (or auto) with fluctuations: "
+                              "the in-plane velocity answers every kick at once (the steps "
+                              "land on the kicks instead, docs/instability-2d.md section 9)")
+    _resolve_plane_rtol(merged)
     _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
+
+
+def _resolve_plane_rtol(merged: dict) -> None:
+    """``numerics.plane_rtol = "auto"``: PLANE_RTOL_AUTO in the cross-section and the box
+    (time-converged to 1 % in sigma_1 and t_cross, docs/work-precision-2d.md section 2), 0 in
+    the column (no in-plane flow) and with fluctuations (the steps land on the kicks)."""
+    nu = merged["numerics"]
+    if nu["plane_rtol"] == "auto":
+        off = merged["domain"]["kind"] == "column" or merged["fluctuations"]["enabled"]
+        nu["plane_rtol"] = 0.0 if off else PLANE_RTOL_AUTO
 
 
 def _validate_domain(merged: dict) -> None:

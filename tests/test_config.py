@@ -141,3 +141,26 @@ def test_version():
     r = subprocess.run([sys.executable, "-m", "feseg.cli", "--version"], capture_output=True,
                        text=True)
     assert r.returncode == 0 and r.stdout.startswith("feseg 0.")
+
+
+@pytest.mark.parametrize("over, expected", [
+    ({}, 0.0),                                                      # the column: no in-plane flow
+    ({"domain.kind": "cross-section"}, 1e-3),
+    ({"domain.kind": "box"}, 1e-3),
+    ({"domain.kind": "cross-section", "fluctuations.enabled": True}, 0.0),  # steps land on kicks
+    ({"domain.kind": "cross-section", "numerics.plane_rtol": 3e-4}, 3e-4),
+])
+def test_plane_rtol_auto_resolves_per_model(tmp_path, over, expected):
+    """numerics.plane_rtol = "auto" (the default) is PLANE_RTOL_AUTO in the cross-section and the
+    box, 0 in the column and with fluctuations; a number is kept."""
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    cfg = load_config(p, over)
+    assert cfg["numerics.plane_rtol"] == expected
+
+
+def test_plane_rtol_rejects_words_other_than_auto(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    with pytest.raises(ConfigError, match=r"numerics\.plane_rtol"):
+        load_config(p, {"domain.kind": "cross-section", "numerics.plane_rtol": "tight"})
