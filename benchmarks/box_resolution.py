@@ -22,6 +22,10 @@ meshes):
         --set numerics.cells=12 --set numerics.cells_z=10 --set numerics.t_end=500 \\
         --set mixture.interface_width=2.0 --set mixture.initial_velocity=bagnold
     (SEC15: the same with cells = 16, cells_z = 13; SEC1: 24 and 20)
+
+These runs were made with the former step control: add ``--set numerics.plane_rtol=0`` (and
+``--set numerics.t_end=500`` where no t_end is given) to reproduce the numbers of
+docs/box-3d.md (benchmarks.STUDY_CONTROLLER).
 """
 
 from __future__ import annotations

@@ -15,6 +15,10 @@ of both. The runs of the doc:
         --set mixture.interface_width=2.0 --set mixture.initial_velocity=bagnold \\
         --set numerics.quadrature_degree=6 --set numerics.jacobian_lag=10 \\
         --set numerics.snes_rtol=1e-6
+
+These runs were made with the former step control: add ``--set numerics.plane_rtol=0`` (and
+``--set numerics.t_end=500`` where no t_end is given) to reproduce the numbers of
+docs/box-3d.md (benchmarks.STUDY_CONTROLLER).
 """
 
 from __future__ import annotations

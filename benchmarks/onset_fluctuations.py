@@ -38,7 +38,7 @@ import numpy as np
 from feseg.output import read_csv
 from feseg.params import load_config, parse_override
 from feseg.run import SimulationError, simulate
-from feseg.timeseries import crossing, e_folding_rate
+from feseg.timeseries import crossing, e_folding_rate, first_reaching
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {
@@ -49,17 +49,6 @@ CONFIGS = {
 RESULTS = ROOT / "benchmarks" / "results"
 #: the diagnostics kept per member in the npz
 SERIES = ("ycom", "surface_f", "amp")
-
-
-def first_above(t: np.ndarray, v: np.ndarray, level: float) -> float:
-    """The first t where v reaches ``level`` (linear interpolation); inf if never."""
-    idx = np.flatnonzero(v >= level)
-    if idx.size == 0:
-        return math.inf
-    i = idx[0]
-    if i == 0:
-        return float(t[0])
-    return float(t[i - 1] + (level - v[i - 1]) * (t[i] - t[i - 1]) / (v[i] - v[i - 1]))
 
 
 def member_config(args: argparse.Namespace, seed: int) -> object:
@@ -103,14 +92,14 @@ def run_member(args: argparse.Namespace, seed: int) -> tuple[dict, dict]:
         t = col["t"]
         row["t_cross"] = crossing(t, col[f"ycom_{names[0]}"], col[f"ycom_{names[-1]}"])
         amp = col[f"amp_{names[0]}_1"]
-        row["t_amp_0.05"] = first_above(t, amp, 0.05)
-        lo, hi = first_above(t, amp, 1e-3), first_above(t, amp, 3e-2)
+        row["t_amp_0.05"] = first_reaching(t, amp, 0.05)
+        lo, hi = first_reaching(t, amp, 1e-3), first_reaching(t, amp, 3e-2)
         row["sigma1"] = e_folding_rate(t, amp, lo, hi) if math.isfinite(hi) else math.nan
         for tk in (100.0, 200.0):
             row[f"amp1_{tk:g}"] = float(np.interp(tk, t, amp))
         for n in names:
-            row[f"t_surface_{n}"] = first_above(t, col[f"surface_f_{n}"], 0.1)
-            row[f"t_top_{n}"] = first_above(t, col[f"surface_f_{n}"], 0.5)
+            row[f"t_surface_{n}"] = first_reaching(t, col[f"surface_f_{n}"], 0.1)
+            row[f"t_top_{n}"] = first_reaching(t, col[f"surface_f_{n}"], 0.5)
         row["t_last"] = float(t[-1])
     if stats is not None:
         row.update(steps=stats.steps, newton_its=stats.newton_its, rejected=stats.rejected)

@@ -28,7 +28,7 @@
 # ## Set-up
 #
 # The full run is the coarse box of `demos/configs/box_binary_r2_25deg_light_near_base.toml`
-# (20 × 24 × 20 d, 2 d cells) to t = 500: 13 minutes on 2 ranks (quiet machine),
+# (20 × 24 × 20 d, 2 d cells) to t = 600: about 25 minutes on 2 ranks,
 #
 #     .venv/bin/mpiexec -n 2 .venv/bin/python demos/demo_box.py
 #
@@ -58,7 +58,7 @@ ROOT0 = comm.rank == 0
 FAST = (["numerics.cells=6", "numerics.cells_z=5", "numerics.cells_x=5",
          "mixture.interface_width=4.0", "numerics.quadrature_degree=4",
          "output.profile_times=[60.0]", "output.xdmf_every=30.0"] if ct.FAST else [])
-T_END = 60.0 if ct.FAST else 500.0
+T_END = 60.0 if ct.FAST else 600.0
 DEM_WINDOW = (250.0, 500.0)
 # the section with the box's y-z mesh, start and numerics
 SECTION = ["domain.width=20.0", "mixture.initial_velocity=bagnold",
@@ -66,8 +66,9 @@ SECTION = ["domain.width=20.0", "mixture.initial_velocity=bagnold",
 
 
 def run(config: str, key: str, extra: list[str]) -> tuple[dict | None, float]:
-    """A run of ``config`` to T_END in root/key: its diagnostics columns (rank 0), wall time."""
-    return ct.run_resolved(config, key, root, T_END, checks, extra)
+    """A run of ``config`` to T_END in root/key (a completed one is reused: ``--fresh`` reruns
+    it): its diagnostics columns (rank 0), wall time (nan when reused)."""
+    return ct.run_resolved(config, key, root, T_END, checks, extra, reuse=True)
 
 
 # -
@@ -107,8 +108,8 @@ if ROOT0:
     r_sec = rate(sec["t"], sec["ke_plane"], t_lo, t_hi)
     checks.check(f"box: the k_x = 0 energy grows, t = {t_lo:g}-{t_hi:g}", r_box, 0.0, math.inf)
     checks.check(f"box: k_x = 0 energy growth / section's, t = {t_lo:g}-{t_hi:g}",
-                 r_box / r_sec, 0.9, 1.1, "the same rolls (measured 0.92 on 2 d cells)",
-                 full=True)
+                 r_box / r_sec, 0.9, 1.1,
+                 "the same rolls (measured 0.90 on 2 d cells; 0.92 at plane_rtol 0)", full=True)
     j = np.argmin(abs(sec["t"] - min(200.0, T_END)))
     k = np.argmin(abs(t - sec["t"][j]))
     checks.check("box: |y_com,light - section's| before the overturn (d)",
@@ -116,12 +117,13 @@ if ROOT0:
     drift = max(np.ptp(box[f"mean_f_{n}"]) for n in ("light", "heavy"))
     checks.check("box: largest drift of a species' mean", drift, 0.0, 1e-9, "conservation")
     t_cross = crossing(t, box["ycom_light"], box["ycom_heavy"])
-    checks.check("box: overturns (y_com light passes heavy) by t = 500", t_cross, 0.0, 500.0,
-                 full=True)
+    checks.check(f"box: overturns (y_com light passes heavy) by t = {T_END:g}", t_cross, 0.0,
+                 T_END, full=True)
     checks.compare("box: crossing time against the DEM window", t_cross, *DEM_WINDOW,
                    "the DEM's quick segregation", full=True)
-    checks.check("box: wall time of the run (s)", wall_box, 0.0, 3600.0,
-                 "issue 11: under 1 hour on 2 cores", full=True)
+    if math.isfinite(wall_box):  # not when a completed run was reused
+        checks.check("box: wall time of the run (s)", wall_box, 0.0, 3600.0,
+                     "issue 11: under 1 hour on 2 cores", full=True)
     checks.extra.update({"ratio_kx": ratio, "rate_box": r_box, "rate_section": r_sec,
                          "cross_box": t_cross, "wall_box_s": wall_box,
                          "wall_section_s": wall_sec})

@@ -60,7 +60,7 @@ from feseg.output import read_profiles
 from feseg.params import load_config
 from feseg.plotting import plot_run, species_colour
 from feseg.stability_scan import scan
-from feseg.timeseries import crossing
+from feseg.timeseries import crossing, first_reaching
 
 comm = MPI.COMM_WORLD
 ct.parallel_safe(comm)
@@ -157,9 +157,10 @@ if ROOT0:
 # ## 3. The ternary case
 #
 # The DEM shows the medium and then the light grains at the surface by t ≈ 250–300, and a pure
-# light top layer that grows until t ≈ 500. "At the surface" here: the width-averaged
-# concentration in the top 2 d exceeds the species' mean fraction 1/3 (it is enriched there; the
-# medium species, sandwiched between the others, never fills the top 2 d: 0.40 at most). The
+# light top layer that grows until t ≈ 500. "At the surface" here: the lid mean of the
+# species' concentration (the diagnostics' surface_f, every 5 time units) reaches its mean
+# fraction 1/3 (it is enriched there; the medium species, sandwiched between the others, passes
+# through the surface layer on its way: 0.6 at most). The
 # DEM's times are a comparison, printed [in]/[out], not an assertion: the model is slower than
 # the DEM here, and docs/instability-2d.md says why.
 
@@ -171,15 +172,11 @@ sec3, _ = run("section_ternary_321_25deg_light_near_base.toml", "ternary_section
               FAST_MESH)
 
 
-def surface_arrival(outdir, name, level, band=2.0):
-    """First profile time at which the mean f_name over the top ``band`` exceeds ``level``
-    (the species' mean fraction: it is enriched at the surface)."""
-    for t, prof in read_profiles(outdir / "profiles.h5", "raw"):
-        y, f = prof["y"], prof[f"f_{name}"]
-        top = y >= y.max() - max(band, 1.5 * (y[-1] - y[-2]))  # at least two nodes
-        if np.trapezoid(f[top], y[top]) / (y[top].max() - y[top].min()) > level:
-            return t
-    return math.inf
+def surface_arrival(cols, name, level):
+    """The first time the lid mean of f_name (the diagnostics' surface_f_<name>, every
+    output.every) reaches ``level`` (the species' mean fraction: it is enriched at the
+    surface), interpolated between the outputs; inf if never."""
+    return first_reaching(cols["t"], cols[f"surface_f_{name}"], level)
 
 
 def pure_layer(outdir, name, level=0.9):
@@ -197,8 +194,10 @@ if ROOT0:
     plot_run(root / "ternary_section", dpi=ct.DPI)
     d3 = root / "ternary_section"
     third = 1.0 / 3.0  # each species' mean fraction
-    t_med, t_light = surface_arrival(d3, "medium", third), surface_arrival(d3, "light", third)
-    ct.say(f"ternary 2D: medium at the surface by t = {t_med:g}, light by t = {t_light:g}")
+    t_med, t_light = (surface_arrival(sec3, "medium", third),
+                      surface_arrival(sec3, "light", third))
+    ct.say(f"ternary 2D: lid mean of the medium at 1/3 at t = {t_med:.1f}, of the light at "
+           f"t = {t_light:.1f}")
     layer = pure_layer(d3, "light")
     ct.say("ternary 2D: pure-light top layer (f > 0.9) " +
         ", ".join(f"t = {t:g}: {th:.2f} d" for t, th in layer))

@@ -32,7 +32,7 @@ from dolfinx import fem, la, mesh
 
 from feseg import initial
 from feseg.chute import grade_towards_surface
-from feseg.cross_section import CrossSectionModel
+from feseg.cross_section import PLANE_FLOOR, CrossSectionModel
 from feseg.mixture_flow import GranularMixture, Mixture
 from feseg.params import Config
 
@@ -150,23 +150,45 @@ class BoxModel(CrossSectionModel):
         self._n_lines = lines.shape[0]
         self._n_u = n
 
+    def _line_means(self, arrays: list[np.ndarray]) -> np.ndarray:
+        """<u_p>_x per downslope line of each vector in ``arrays`` (in-plane components u_y, u_z
+        of its velocity dofs, weighted by the lumped mass): shape (len(arrays), n_lines, 2);
+        collective."""
+        loc = np.empty((1 + 2 * len(arrays), self._n_lines))
+        loc[0] = np.bincount(self._line, self._M, self._n_lines)
+        for j, arr in enumerate(arrays):
+            up = arr[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
+            for c in (0, 1):
+                loc[1 + 2 * j + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
+        glob = np.empty_like(loc)
+        self.comm.Allreduce(loc, glob, op=MPI.SUM)
+        return (glob[1:] / glob[0]).reshape(len(arrays), 2, -1).transpose(0, 2, 1)
+
+    def plane_error(self, e: np.ndarray, new: np.ndarray) -> float:
+        """The rolls' in-plane error, |<e_p>_x|_inf / max(|<u_p>_x|_inf, PLANE_FLOOR), with
+        <.>_x the average along each downslope line: the k_x = 0 motion, which is what grows
+        (docs/box-3d.md section 4). The k_x != 0 part is swept downslope through the box in
+        about 2 time units and torn apart by the shear; following it to 1e-3 of its own size
+        took dt ~ 0.04 from the seeded start (the velocity's own tolerance still bounds it).
+        Collective."""
+        me, mu = self._line_means([e, new])
+        return float(np.abs(me).max(initial=0.0) / max(np.abs(mu).max(initial=0.0),
+                                                       PLANE_FLOOR))
+
     def kx_energies(self, rho: float) -> tuple[float, float]:
         """(ke_kx0, ke_kx_nonzero) of ``w_tmp`` (module docstring): the x-average per line from
         the summed line integrals, then both parts as sums of squares (no difference of the
         two, so a tiny k_x != 0 energy keeps its digits); collective."""
         up = self.w_tmp.x.array[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
-        loc = np.empty((3, self._n_lines))
-        loc[0] = np.bincount(self._line, self._M, self._n_lines)
-        for c in (0, 1):
-            loc[1 + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
-        glob = np.empty_like(loc)
-        self.comm.Allreduce(loc, glob, op=MPI.SUM)
-        mean = (glob[1:] / glob[0]).T  # <u_p>_x of each line, (n_lines, 2)
+        mean = self._line_means([self.w_tmp.x.array])[0]  # <u_p>_x of each line, (n_lines, 2)
+        mass = np.bincount(self._line, self._M, self._n_lines)
+        glob0 = np.empty_like(mass)
+        self.comm.Allreduce(mass, glob0, op=MPI.SUM)
         dev = np.array([float(self._M @ ((up - mean[self._line]) ** 2).sum(axis=1))])
         gdev = np.empty_like(dev)
         self.comm.Allreduce(dev, gdev, op=MPI.SUM)
         scale = 0.5 * rho * self.h / self.h_ref
-        e0 = scale * float((glob[0] * (mean**2).sum(axis=1)).sum())
+        e0 = scale * float((glob0 * (mean**2).sum(axis=1)).sum())
         return e0, scale * float(gdev[0])
 
     def diagnostic_columns(self) -> list[str]:

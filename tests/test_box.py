@@ -42,9 +42,11 @@ def test_x_and_z_invariant_box_is_the_column():
     """The same closures on the same y mesh: over t = 0..10 (the flow starts from rest) h,
     v_avg and y_com agree with the column's to 1e-4 relative (the issue's tolerance; the
     difference is that of the pressure discretisations, Q1 saddle point against sigma_yy in
-    P2, as for the cross-section), and the state stays invariant in x and z."""
+    P2, as for the cross-section), and the state stays invariant in x and z. Both with the
+    column's step control (plane_rtol 0: the box's default would follow the spurious u_y
+    below, and its steps would differ)."""
     col = _run(_case("column"), "boxinv_col_")
-    box = _run(_case("box"), "boxinv_box_")
+    box = _run(_case("box", numerics__plane_rtol=0.0), "boxinv_box_")
     assert len(col.rows) == len(box.rows) == 6
     worst = {}
     for a, b in zip(col.rows, box.rows, strict=True):
@@ -149,6 +151,19 @@ def test_oblique_start_conserves_species_and_splits_its_energy():
         for ix in map(np.array, lines.values()))
     assert e0 == pytest.approx(ref0, rel=1e-12)
     assert e0 + e1 == pytest.approx(tot, rel=1e-12)
+    # the step controller's in-plane error sees the rolls (k_x = 0) only: an error that is the
+    # state itself counts 1, its k_x != 0 part (the state less its line means) counts nothing
+    new = m.w.x.array
+    assert m.plane_error(new, new) == pytest.approx(1.0, rel=1e-12)
+    dev = new.copy()
+    vel = dev[np.asarray(idx)].reshape(-1, 3)
+    mean = np.zeros((len(lines), 2))
+    for j, ix in enumerate(map(np.array, lines.values())):
+        mean[j] = (Mi[ix, None] * u[ix]).sum(axis=0) / Mi[ix].sum()
+        vel[ix, 1:] -= mean[j]
+    dev[np.asarray(idx)] = vel.ravel()
+    assert np.abs(vel[:, 1:]).max() > 0.1 * np.abs(u).max()  # a real k_x != 0 part
+    assert m.plane_error(dev, new) < 1e-10
 
 
 @pytest.mark.mpi

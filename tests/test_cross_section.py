@@ -28,11 +28,14 @@ def test_z_invariant_section_is_the_column():
     """Same closures, same mesh in y: over t = 0..25 (the flow starts from rest) h, v_avg and
     y_com agree to 1e-4 relative (measured 1.2e-5, 4.5e-5, 2e-6). The difference is that of two
     discretisations of the same equations (p in Q1 from the saddle point against sigma_yy in P2
-    by least squares): at t = 100 it is 1.5e-3 in v_avg on 12 cells and 6e-4 on 48."""
+    by least squares): at t = 100 it is 1.5e-3 in v_avg on 12 cells and 6e-4 on 48. Both
+    with the column's step control (``plane_rtol = 0``): the section's default also follows
+    its in-plane flow, here the spurious u_y below, and its steps then differ (v_avg by 3e-4
+    at t = 15, the time error of the column's tolerance)."""
     col = simulate(load_config(_case("column")), None, comm=MPI.COMM_SELF, progress=False,
                    prefix="zinv_col_")
-    sec = simulate(load_config(_case()), None, comm=MPI.COMM_SELF, progress=False,
-                   prefix="zinv_sec_")
+    sec = simulate(load_config(_case(numerics__plane_rtol=0.0)), None, comm=MPI.COMM_SELF,
+                   progress=False, prefix="zinv_sec_")
     for a, b in zip(col.rows, sec.rows, strict=True):
         for key in ("h", "v_avg", "ycom_light", "ycom_heavy"):
             assert b[key] == pytest.approx(a[key], rel=1e-4, abs=1e-12), (a["t"], key)
@@ -275,7 +278,10 @@ def _flume(sides: str, prefix: str, wall_friction: float = 0.3, kind: str = "cro
     cfg = {"mixture": {"names": ["grain"], "density_ratios": [1.0], "composition": [1.0]},
            "domain": {"kind": kind, "sides": sides, "wall_friction": wall_friction,
                       "width": 10.0},
-           "numerics": {"cells": 8, "cells_z": 6, "t_end": 20.0, "quadrature_degree": 4},
+           # the column's step control (plane_rtol 0) for all: the regression values below were
+           # measured with it, and the free-slip flume is compared with the column to 1e-4
+           "numerics": {"cells": 8, "cells_z": 6, "t_end": 20.0, "quadrature_degree": 4,
+                        "plane_rtol": 0.0},
            "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
                       "xdmf_every": 1e9, "checkpoint_every": 1e9}}
     return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix)

@@ -19,7 +19,10 @@ def _case(kind: str = "cross-section", handoff: bool = True) -> dict:
                         "composition": [0.5, 0.5], "initial": "heavy-near-base",
                         "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
             "domain": {"kind": kind},
-            "numerics": {"cells": 12, "cells_z": 10, "t_end": 150.0},
+            # the column's step control in both (plane_rtol 0): the hybrid is compared with the
+            # column alone; with the section's default the relaxation is stepped otherwise and
+            # v_avg at t = 150 differs by 3.7e-3 instead of 1.5e-3
+            "numerics": {"cells": 12, "cells_z": 10, "t_end": 150.0, "plane_rtol": 0.0},
             "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
                        "xdmf_every": 1e9, "checkpoint_every": 1e9},
             "handoff": {"to_column": handoff, "check_every": 10.0, "ke_fraction": 0.05}}
