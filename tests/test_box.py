@@ -23,8 +23,11 @@ def _case(kind: str, **over) -> dict:
     cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
                        "composition": [0.5, 0.5]},
            "domain": {"kind": kind, "length": 10.0, "width": 10.0},
+           # the column's step control (plane_rtol 0): these runs start from rest, where the
+           # default follows the rolls' spin-up from zero in small steps (its error measure is
+           # tested directly, and demos/demo_box.py runs with it, in tests/test_demos.py)
            "numerics": {"cells": 8, "cells_z": 2, "cells_x": 2, "t_end": 10.0,
-                        "quadrature_degree": Q},
+                        "quadrature_degree": Q, "plane_rtol": 0.0},
            "output": {"every": 2.0, "progress_every_s": 0.0, "profile_times": [],
                       "xdmf_every": 1e9, "checkpoint_every": 1e9}}
     for key, v in over.items():
@@ -43,10 +46,10 @@ def test_x_and_z_invariant_box_is_the_column():
     v_avg and y_com agree with the column's to 1e-4 relative (the issue's tolerance; the
     difference is that of the pressure discretisations, Q1 saddle point against sigma_yy in
     P2, as for the cross-section), and the state stays invariant in x and z. Both with the
-    column's step control (plane_rtol 0: the box's default would follow the spurious u_y
-    below, and its steps would differ)."""
+    column's step control (plane_rtol 0, as every run here: the box's default would follow
+    the spurious u_y below, and its steps would differ)."""
     col = _run(_case("column"), "boxinv_col_")
-    box = _run(_case("box", numerics__plane_rtol=0.0), "boxinv_box_")
+    box = _run(_case("box"), "boxinv_box_")
     assert len(col.rows) == len(box.rows) == 6
     worst = {}
     for a, b in zip(col.rows, box.rows, strict=True):

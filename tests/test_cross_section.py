@@ -15,7 +15,10 @@ def _case(kind: str = "cross-section", **over) -> dict:
     cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
                        "composition": [0.5, 0.5]},
            "domain": {"kind": kind},
-           "numerics": {"cells": 12, "cells_z": 2, "t_end": 25.0},
+           # the column's step control (plane_rtol 0) unless a test sets it: these are
+           # equivalence and symmetry runs from rest, where the default's in-plane criterion
+           # only adds steps (the demo runs with it, tests/test_demos.py; docs/work-precision-2d.md)
+           "numerics": {"cells": 12, "cells_z": 2, "t_end": 25.0, "plane_rtol": 0.0},
            "output": {"every": 5.0, "progress_every_s": 0.0, "profile_times": [],
                       "xdmf_every": 1e9, "checkpoint_every": 1e9}}
     for key, v in over.items():
@@ -34,8 +37,8 @@ def test_z_invariant_section_is_the_column():
     at t = 15, the time error of the column's tolerance)."""
     col = simulate(load_config(_case("column")), None, comm=MPI.COMM_SELF, progress=False,
                    prefix="zinv_col_")
-    sec = simulate(load_config(_case(numerics__plane_rtol=0.0)), None, comm=MPI.COMM_SELF,
-                   progress=False, prefix="zinv_sec_")
+    sec = simulate(load_config(_case()), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="zinv_sec_")
     for a, b in zip(col.rows, sec.rows, strict=True):
         for key in ("h", "v_avg", "ycom_light", "ycom_heavy"):
             assert b[key] == pytest.approx(a[key], rel=1e-4, abs=1e-12), (a["t"], key)
@@ -328,8 +331,10 @@ def test_a_resumed_cross_section_run_ends_on_the_uninterrupted_one(tmp_path):
     """Checkpoint and --resume in 2D (the section's lid multiplier, pressure and periodic
     constraint in the stored history): a light-near-base section stopped two steps before its
     end, past its last checkpoint, and resumed, ends at t = 20 on the uninterrupted run's steps
-    and to 1e-9 in h, v_avg, y_com and the in-plane energy (the 1D resume: 1e-9 to 1e-12)."""
+    and to 1e-9 in h, v_avg, y_com and the in-plane energy (the 1D resume: 1e-9 to 1e-12).
+    With the default step control, which follows the in-plane flow."""
     cfg = _case(numerics__cells=6, numerics__cells_z=4, numerics__t_end=20.0,
+                numerics__plane_rtol="auto",
                 output__checkpoint_every=2.0, output__checkpoint_wall_s=0.0)
     cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
                           perturbation={"amplitude": 0.5, "mode": 1})
