@@ -444,6 +444,9 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.dt_max", 0.0, open_lo=True)
     _num(merged, "numerics.v_rtol", 0.0, 1.0, open_lo=True)
     _num(merged, "numerics.f_atol", 0.0, 1.0, open_lo=True)
+    if isinstance(nu["plane_rtol"], str) and nu["plane_rtol"] != "auto":
+        raise ConfigError("numerics.plane_rtol", f'must be "auto" or a number in [0, 1] '
+                          f"(got {nu['plane_rtol']!r})")
     if nu["plane_rtol"] != "auto":
         _num(merged, "numerics.plane_rtol", 0.0, 1.0)
     _num(merged, "numerics.bounds_tolerance", 0.0, 0.5)

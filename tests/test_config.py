@@ -162,5 +162,5 @@ def test_plane_rtol_auto_resolves_per_model(tmp_path, over, expected):
 def test_plane_rtol_rejects_words_other_than_auto(tmp_path):
     p = tmp_path / "c.toml"
     p.write_text(BASE)
-    with pytest.raises(ConfigError, match=r"numerics\.plane_rtol"):
+    with pytest.raises(ConfigError, match=r'numerics\.plane_rtol.*"auto" or a number in \[0, 1\]'):
         load_config(p, {"domain.kind": "cross-section", "numerics.plane_rtol": "tight"})
