@@ -149,20 +149,23 @@ class BoxModel(CrossSectionModel):
         self._line = inv.ravel()[lines.shape[0]:]
         self._n_lines = lines.shape[0]
         self._n_u = n
+        # the lumped mass of each line over all ranks (fixed: the weights scale with h only)
+        mass = np.bincount(self._line, self._M, self._n_lines)
+        self._line_mass = np.empty_like(mass)
+        self.comm.Allreduce(mass, self._line_mass, op=MPI.SUM)
 
     def _line_means(self, arrays: list[np.ndarray]) -> np.ndarray:
         """<u_p>_x per downslope line of each vector in ``arrays`` (in-plane components u_y, u_z
         of its velocity dofs, weighted by the lumped mass): shape (len(arrays), n_lines, 2);
         collective."""
-        loc = np.empty((1 + 2 * len(arrays), self._n_lines))
-        loc[0] = np.bincount(self._line, self._M, self._n_lines)
+        loc = np.empty((2 * len(arrays), self._n_lines))
         for j, arr in enumerate(arrays):
             up = arr[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
             for c in (0, 1):
-                loc[1 + 2 * j + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
+                loc[2 * j + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
         glob = np.empty_like(loc)
         self.comm.Allreduce(loc, glob, op=MPI.SUM)
-        return (glob[1:] / glob[0]).reshape(len(arrays), 2, -1).transpose(0, 2, 1)
+        return (glob / self._line_mass).reshape(len(arrays), 2, -1).transpose(0, 2, 1)
 
     def plane_error(self, e: np.ndarray, new: np.ndarray) -> float:
         """The rolls' in-plane error, |<e_p>_x|_inf / max(|<u_p>_x|_inf, PLANE_FLOOR), with
@@ -181,14 +184,11 @@ class BoxModel(CrossSectionModel):
         two, so a tiny k_x != 0 energy keeps its digits); collective."""
         up = self.w_tmp.x.array[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
         mean = self._line_means([self.w_tmp.x.array])[0]  # <u_p>_x of each line, (n_lines, 2)
-        mass = np.bincount(self._line, self._M, self._n_lines)
-        glob0 = np.empty_like(mass)
-        self.comm.Allreduce(mass, glob0, op=MPI.SUM)
         dev = np.array([float(self._M @ ((up - mean[self._line]) ** 2).sum(axis=1))])
         gdev = np.empty_like(dev)
         self.comm.Allreduce(dev, gdev, op=MPI.SUM)
         scale = 0.5 * rho * self.h / self.h_ref
-        e0 = scale * float((glob0 * (mean**2).sum(axis=1)).sum())
+        e0 = scale * float((self._line_mass * (mean**2).sum(axis=1)).sum())
         return e0, scale * float(gdev[0])
 
     def diagnostic_columns(self) -> list[str]:
