@@ -13,8 +13,10 @@ The members are spread over the MPI ranks (each on one rank).
         --case ternary --seeds 1:4
     .venv/bin/python -m benchmarks.onset_fluctuations --seeds 1:8 --interval 1 --tag tau1
 
-(``--out DIR`` keeps each member's outputs in DIR/seed_<s>, ``--progress S`` prints its progress
-every S seconds: for the box, whose members are slow, docs/instability-2d.md section 9) and
+(``--out DIR`` keeps each member's outputs in DIR/seed_<s>, with a checkpoint every
+``--checkpoint-every`` time units, and ``--resume`` goes on from them; ``--progress S`` prints
+its progress every S seconds: for the box, whose members are slow and run across sessions,
+docs/instability-2d.md section 9) and
 writes ``benchmarks/results/onset_fluctuations_<tag>.csv`` (one row a member, a header with the
 command) and ``..._<tag>.npz`` (each member's diagnostics every ``output.every``), and prints
 the ensemble's mean and standard deviation.
@@ -60,7 +62,7 @@ def member_config(args: argparse.Namespace, seed: int) -> object:
             "numerics.t_end": args.t_end, "numerics.bounds_tolerance": args.bounds_tolerance,
             "output.every": args.every, "output.progress_every_s": args.progress,
             "output.profile_times": [], "output.xdmf_every": args.t_end,
-            "output.checkpoint_every": 1e9}
+            "output.checkpoint_every": args.checkpoint_every if args.out else 1e9}
     if args.cells:
         over["numerics.cells"] = args.cells
     if args.cells_z:
@@ -79,8 +81,9 @@ def run_member(args: argparse.Namespace, seed: int) -> tuple[dict, dict]:
     with tempfile.TemporaryDirectory() as scratch:
         tmp = str(keep) if keep else scratch
         try:
+            resume = bool(args.resume and keep and (keep / "checkpoint.h5").exists())
             res = simulate(cfg, tmp, comm=MPI.COMM_SELF, progress=args.progress > 0,
-                           prefix=f"onset_fl_{args.case}_")
+                           prefix=f"onset_fl_{args.case}_", resume=resume)
             stats, why, clipped = res.stats, "", res.model.fluctuations.clipped
         except SimulationError as exc:  # a failed member is a row with its reason
             stats, why, clipped = None, str(exc), math.nan
@@ -150,6 +153,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--set", action="append", default=[], help="KEY=VALUE (numbers or words)")
     ap.add_argument("--tag", default="")
     ap.add_argument("--out", default="", help="keep each member's output in OUT/seed_<s>")
+    ap.add_argument("--checkpoint-every", type=float, default=10.0,
+                    help="with --out: a checkpoint every this many time units")
+    ap.add_argument("--resume", action="store_true",
+                    help="with --out: go on from each member's checkpoint, where it has one")
     ap.add_argument("--progress", type=float, default=0.0,
                     help="print progress every this many seconds (0: none)")
     args = ap.parse_args(argv)

@@ -141,31 +141,61 @@ class BoxModel(CrossSectionModel):
         M = fem.assemble_vector(fem.form(ufl.dot(ones, ufl.TestFunction(V0)) * ufl.dx))
         M.scatter_reverse(la.InsertMode.add)  # the ghosts' contributions to the owned nodes
         self._M = M.array.reshape(-1, 3)[:n, 0].copy()
-        X = V0.tabulate_dof_coordinates()[:n]
+        self._line, self._n_lines = self._line_index(V0.tabulate_dof_coordinates(), n)
+        self._line = self._line[:n]
+        self._n_u = n
+        self._line_mass = self._summed_lines(self._M[None, :], self._line, self._n_lines)[0]
+
+    def _line_index(self, X: np.ndarray, n_owned: int) -> tuple[np.ndarray, int]:
+        """The global index of the downslope line (y, z) of every node in ``X`` (owned nodes
+        first, then ghosts, whose lines some rank owns), and the number of lines. Collective."""
         key = np.round(X[:, [self.iy, self.iz]] / self.h_ref, 9)
-        keys = self.comm.allgather(np.unique(key, axis=0))
+        keys = self.comm.allgather(np.unique(key[:n_owned], axis=0))
         lines = np.unique(np.concatenate(keys), axis=0)
         _, inv = np.unique(np.concatenate([lines, key]), axis=0, return_inverse=True)
-        self._line = inv.ravel()[lines.shape[0]:]
-        self._n_lines = lines.shape[0]
-        self._n_u = n
-        # the lumped mass of each line over all ranks (fixed: the weights scale with h only)
-        mass = np.bincount(self._line, self._M, self._n_lines)
-        self._line_mass = np.empty_like(mass)
-        self.comm.Allreduce(mass, self._line_mass, op=MPI.SUM)
+        return inv.ravel()[lines.shape[0]:], lines.shape[0]
+
+    def _summed_lines(self, weighted: np.ndarray, line: np.ndarray,
+                      n_lines: int) -> np.ndarray:
+        """sum_{a in line l} w_a over the owned nodes a (line index ``line``) and all ranks, for
+        each row w of ``weighted`` (rows, owned nodes): shape (rows, n_lines). Collective."""
+        loc = np.array([np.bincount(line, w, n_lines) for w in weighted]).reshape(-1, n_lines)
+        glob = np.empty_like(loc)
+        self.comm.Allreduce(loc, glob, op=MPI.SUM)
+        return glob
 
     def _line_means(self, arrays: list[np.ndarray]) -> np.ndarray:
         """<u_p>_x per downslope line of each vector in ``arrays`` (in-plane components u_y, u_z
         of its velocity dofs, weighted by the lumped mass): shape (len(arrays), n_lines, 2);
         collective."""
-        loc = np.empty((2 * len(arrays), self._n_lines))
-        for j, arr in enumerate(arrays):
-            up = arr[self.idx_u].reshape(-1, 3)[: self._n_u, 1:]
-            for c in (0, 1):
-                loc[2 * j + c] = np.bincount(self._line, self._M * up[:, c], self._n_lines)
-        glob = np.empty_like(loc)
-        self.comm.Allreduce(loc, glob, op=MPI.SUM)
+        rows = [self._M * arr[self.idx_u].reshape(-1, 3)[: self._n_u, 1 + c]
+                for arr in arrays for c in (0, 1)]
+        glob = self._summed_lines(np.array(rows), self._line, self._n_lines)
         return (glob / self._line_mass).reshape(len(arrays), 2, -1).transpose(0, 2, 1)
+
+    def controlled_species_error(self, e_f: np.ndarray) -> np.ndarray:
+        """With ``fluctuations.species_error = "x-mean"``: <e_f>_x, the species error's average
+        along each downslope line (the lumped mass m_a of the species nodes as weights), on
+        every node of its line; "full": e_f. The downslope flow (u_x up to ~10) sweeps the
+        x-varying part of every kick through the box in ~2 time units, and following it held
+        the steps at dt ~ 0.1 (a member ~ 6000 steps); the rolls, which grow, are the k_x = 0
+        part (docs/instability-2d.md section 9). Collective."""
+        if self.cfg["fluctuations.species_error"] == "full":
+            return e_f
+        fl = self.fluctuations
+        if not hasattr(self, "_f_line"):
+            X = fl.Vf.tabulate_dof_coordinates()
+            n = fl.Vf.dofmap.index_map.size_local
+            self._f_line, self._f_lines = self._line_index(X, n)
+            self._f_mass = fl._m_ref[:n]
+            self._f_line_mass = self._summed_lines(self._f_mass[None, :], self._f_line[:n],
+                                                   self._f_lines)[0]
+        bs = fl.Vf.dofmap.index_map_bs
+        n = self._f_mass.size
+        ef = e_f.reshape(-1, bs)
+        sums = self._summed_lines(self._f_mass * ef[:n].T, self._f_line[:n], self._f_lines)
+        mean = (sums / self._f_line_mass).T  # (lines, bs)
+        return mean[self._f_line].ravel()
 
     def plane_error(self, e: np.ndarray, new: np.ndarray) -> float:
         """The rolls' in-plane error, |<e_p>_x|_inf / max(|<u_p>_x|_inf, PLANE_FLOOR), with

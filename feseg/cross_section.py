@@ -238,18 +238,25 @@ class CrossSectionModel(SteppedModelMixin):
 
         so that the step follows the instability while it is small beside the downslope
         shear (:meth:`plane_error`). With fluctuations, the species error is seen through
-        their filter (:meth:`feseg.fluctuations.Fluctuations.smoothed_error`) and the in-plane
+        their filter (:meth:`feseg.fluctuations.Fluctuations.smoothed_error`), in the box by
+        its x-mean (:meth:`controlled_species_error`), and the in-plane
         term is off: the velocity answers each kick at once, a jump the steps need not
         follow (they land on the kicks, every ``fluctuations.interval``)."""
         fl = self.fluctuations
-        if fl is not None and fl.error_filter is not None:
+        if fl is not None:
             e = e.copy()
-            e[fl.f_dofs] = fl.smoothed_error(e[fl.f_dofs])
+            e[fl.f_dofs] = self.controlled_species_error(fl.smoothed_error(e[fl.f_dofs]))
         err = super().error_norm(e, new)
         r = self.cfg["numerics.plane_rtol"]
         if r > 0.0 and fl is None:
             err = max(err, self.plane_error(e, new) / r)
         return err
+
+    def controlled_species_error(self, e_f: np.ndarray) -> np.ndarray:
+        """The species error (filtered, on the species space's dofs) that the step control
+        judges with fluctuations: e_f itself, the section being already the x-average over
+        ``fluctuations.length_x`` (the box overrides this)."""
+        return e_f
 
     def plane_error(self, e: np.ndarray, new: np.ndarray) -> float:
         """|e_plane|_inf / max(|u_plane|_inf, PLANE_FLOOR) over all ranks (the in-plane

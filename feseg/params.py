@@ -106,6 +106,9 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "seed": 0,
         "interval": 2.0,
         "correlation_length": 1.0,
+        # the box's step control judges the species error by its x-mean along each downslope
+        # line (the rolls, which grow); "full": every node (docs/instability-2d.md section 9)
+        "species_error": "x-mean",
     },
     # the hybrid run (feseg.handoff): the cross-section until the overturning is over, then the
     # column from the width-averaged state
@@ -564,6 +567,9 @@ def _validate_fluctuations(merged: dict) -> None:
                               "land on the kicks instead, docs/instability-2d.md section 9)")
     _resolve_plane_rtol(merged)
     _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
+    if fl["species_error"] not in ("x-mean", "full"):
+        raise ConfigError("fluctuations.species_error", 'must be "x-mean" or "full" (got '
+                          f"{fl['species_error']!r})")
 
 
 def _resolve_plane_rtol(merged: dict) -> None:

@@ -197,6 +197,16 @@ def test_box_takes_the_3d_noise():
     assert np.max(np.abs(mean - 0.5)) < 1e-11
     last = res.rows[-1]
     assert last["ke_kx_nonzero"] > 0.0 and last["ke_kx0"] > 0.0
+    # the step control judges the species error by its x-mean along each downslope line: of
+    # g(y, z) + cos(2 pi x / L) k(y, z) it keeps g (the lumped Q2 weights integrate the
+    # period's cosine exactly on the 2 x-cells)
+    m = res.model
+    X = fl.Vf.tabulate_dof_coordinates()
+    g, k = X[:, 1] * (X[:, 2] - 2.0), 1.0 + X[:, 1]
+    e = np.repeat(g + np.cos(2.0 * np.pi * X[:, 0] / 8.0) * k, fl.Vf.dofmap.index_map_bs)
+    assert np.abs(np.cos(2.0 * np.pi * X[:, 0] / 8.0) * k).max() > 1.0  # a real x-varying part
+    view = m.controlled_species_error(e)
+    assert np.abs(view - np.repeat(g, fl.Vf.dofmap.index_map_bs)).max() < 1e-12
 
 
 @pytest.mark.mpi
@@ -227,6 +237,8 @@ def test_two_ranks_give_the_serial_noisy_run():
      "fluctuations.length_x"),
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"correlation_length": 50.0}},
      "fluctuations.correlation_length"),
+    ({"domain": {"kind": "cross-section"}, "fluctuations": {"species_error": "x"}},
+     "fluctuations.species_error"),
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"seed": 1.5}},
      "fluctuations.seed"),
     ({"domain": {"kind": "cross-section"}, "fluctuations": {"enabled": True},
