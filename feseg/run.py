@@ -11,9 +11,10 @@ it with the shared :class:`feseg.stepper.Stepper` from ``numerics.t_start`` to `
   (:mod:`feseg.recorder`);
 * a checkpoint is written every ``output.checkpoint_every`` (one that falls less than
   ``output.checkpoint_wall_s`` wall seconds after the last is kept in memory and written only
-  if no later one replaces it before the run ends or fails: a run of a few seconds writes one,
-  not a dozen), and on Ctrl-C (SIGINT) or SIGTERM: the run then stops after the
-  current step with :class:`Interrupted`, and ``--resume`` goes on from there.
+  if no later one replaces it before the run fails: a run of a few seconds writes one, not a
+  dozen), at t_end (a longer run resumes from the end, not from the last multiple), and on
+  Ctrl-C (SIGINT) or SIGTERM: the run then stops after the current step with
+  :class:`Interrupted`, and ``--resume`` goes on from there.
 """
 
 from __future__ import annotations
@@ -217,7 +218,7 @@ def simulate(
                     ck.write_pending()
                 raise
             if ck is not None and hist.newest.t >= nu["t_end"] - 1e-9:  # not when cut short
-                ck.write_pending()
+                ck.now(dt)  # at t_end: a longer run (--resume, a larger t_end) goes on from it
     finally:
         # whatever ends the run (t_end, an interrupt, a failure), the buffered rows, profiles
         # and frames are written by rec.close(); its time counts as output, not solve
@@ -303,9 +304,9 @@ class _Checkpointer:
     multiple of output.checkpoint_every (:meth:`scheduled`); one due less than
     output.checkpoint_wall_s wall seconds after the last write is kept in memory instead (the
     history's states, the counters, the averaging sums: references, nothing is copied) and
-    written when the run ends or fails (:meth:`write_pending`), so a finished run leaves the
-    same last checkpoint as with every one written. An interrupt writes one at once
-    (:meth:`now`)."""
+    written if the run fails (:meth:`write_pending`). A finished run writes one at t_end, and an
+    interrupt one at once (:meth:`now`), so either leaves the same last checkpoint as with
+    every one written."""
 
     def __init__(self, path: Path, model, comm: MPI.Comm, cfg: Config, stats: RunStats,
                  stepper: Stepper, rec: Recorder, hist: History):

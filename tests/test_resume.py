@@ -103,10 +103,24 @@ def test_resume_refuses_other_physics_and_allows_a_longer_run(tmp_path):
     with pytest.raises(ConfigError, match=r"numerics.cells: is 41.0 here but 40.0"):
         simulate(load_config(cfg, ["numerics.cells=41"]), out, progress=False, resume=True,
                  prefix="rp3_")
+    # a finished run leaves its checkpoint at t_end (not at the last multiple of
+    # checkpoint_every, 400), so the longer run goes on from 600: it writes only the rows after
+    # 600 and ends where the one-piece run does, to the step control's tolerance (the run to
+    # 600 landed a step on t = 600, which the one-piece run steps through)
+    import h5py
+
+    with h5py.File(out / "checkpoint.h5") as fh:
+        assert fh.attrs["t"] == 600.0 and fh.attrs["steps"] > 0
     res = simulate(load_config(cfg, ["numerics.t_end=800", "output.every=50"]), out,
                    progress=False, resume=True, prefix="rp4_")
     assert res.t == 800.0
     assert "t_end = 800.0" in (out / "config.toml").read_text()
+    whole = simulate(load_config(cfg, ["numerics.t_end=800", "output.every=50"]),
+                     tmp_path / "whole", progress=False, prefix="rp5_")
+    assert [r["t"] for r in res.rows] == [r["t"] for r in whole.rows if r["t"] > 600.0]
+    assert abs(res.rows[-1]["steps"] - whole.rows[-1]["steps"]) <= 1
+    for key in ("h", "v_avg", "ycom_light"):
+        assert res.rows[-1][key] == pytest.approx(whole.rows[-1][key], rel=1e-3), key
 
 
 @pytest.mark.slow
@@ -177,10 +191,11 @@ def test_resume_on_another_number_of_ranks(outdir, first):
 
 def test_checkpoints_within_checkpoint_wall_s_are_held_back(tmp_path, monkeypatch):
     """``output.checkpoint_wall_s``: a run to t = 500 with checkpoint_every = 100 writes its
-    four due checkpoints with 0 s, and only the last of them with 10^6 s (kept in memory, written
-    when the run ends); the two files hold the same checkpoint (t past 400, the same states,
-    counters and controller), and --resume to 600 from either ends on the same row. A run cut
-    short (stop_after_steps, the tests' stand-in for a kill) writes none."""
+    four due checkpoints and the one at t_end with 0 s, and only the one at t_end with 10^6 s
+    (the due ones are kept in memory, each replaced by the next); the two files hold the same
+    checkpoint (t = 500, the same states, counters and controller), and --resume to 600 from
+    either ends on the same row. A run cut short (stop_after_steps, the tests' stand-in for a
+    kill) writes none."""
     import h5py
 
     from feseg import checkpoint
@@ -208,7 +223,8 @@ def test_checkpoints_within_checkpoint_wall_s_are_held_back(tmp_path, monkeypatc
         res = simulate(longer, tmp_path / str(wall_s), progress=False, resume=True,
                        prefix="ckwall_")
         ends[wall_s] += (res.rows[-1],)
-    assert len(stored[0.0]) == 4 and [int(t // 100) for t in stored[0.0]] == [1, 2, 3, 4]
+    assert len(stored[0.0]) == 5 and [int(t // 100) for t in stored[0.0]] == [1, 2, 3, 4, 5]
+    assert stored[0.0][-1] == 500.0
     assert stored[1e6] == stored[0.0][-1:]
     (a0, s0, r0), (a1, s1, r1) = ends[0.0], ends[1e6]
     assert a0 == a1 and all(np.array_equal(x, y) for x, y in zip(s0, s1, strict=True))
