@@ -124,7 +124,9 @@ def feseg_overrides(p: dict, t_end: float = T_END) -> list[str]:
         "output.profile_times=[" + ", ".join(f"{t:g}" for t in PROFILE_TIMES) + "]",
     ]
     if p["adaptive"]:
-        ov += [f"numerics.v_rtol={p['tol']}", f"numerics.f_atol={p['tol']}"]
+        # h_rtol as measured (1e-6; "auto" would take the 1e-6 reference's to 1e-7)
+        ov += [f"numerics.v_rtol={p['tol']}", f"numerics.f_atol={p['tol']}",
+               "numerics.h_rtol=1e-6"]
         if "dt" in p:
             ov.append(f"numerics.dt={p['dt']}")
     else:

@@ -80,7 +80,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "layer_height": "dilatant",
         "stabilisation": "auto",
         "sharpening_speed": 1.0,
-        "h_rtol": 1.0e-6,
+        # "auto": min(H_RTOL_MAX, H_RTOL_RATIO min(v_rtol, f_atol)) (_resolve_h_rtol)
+        "h_rtol": "auto",
         "surface_grading": 0.0,
         "snes_atol": 1.0e-10,
         "snes_rtol": 1.0e-9,
@@ -455,7 +456,7 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.bounds_tolerance", 0.0, 0.5)
     _num(merged, "numerics.max_rejections", 1, 1000, integer=True)
     _choice(merged, "numerics.layer_height")
-    _num(merged, "numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
+    _resolve_h_rtol(merged)
     _choice(merged, "numerics.stabilisation")
     _num(merged, "numerics.sharpening_speed", 0.0, 100.0, open_lo=True)
     if nu["stabilisation"] == "interface-sharpening" and not \
@@ -523,6 +524,9 @@ def _validate_handoff(merged: dict) -> None:
 #: ``numerics.plane_rtol = "auto"`` in the cross-section and the box: sigma_1 within 0.9 % and
 #: t_cross within 0.3 % of their time-converged values (docs/work-precision-2d.md section 2)
 PLANE_RTOL_AUTO = 1.0e-3
+#: numerics.h_rtol = "auto": this times the tightest of v_rtol and f_atol, at most H_RTOL_MAX
+#: (1e-6 for every tolerance down to 1e-5, which all results before "auto" used)
+H_RTOL_RATIO, H_RTOL_MAX = 0.1, 1.0e-6
 
 #: the coarsest noise interval: ``fluctuations.interval`` is NOISE_BASE_INTERVAL / 2^k, and the
 #: increments of every k refine one Brownian path (halving the interval resolves the same noise)
@@ -570,6 +574,20 @@ def _validate_fluctuations(merged: dict) -> None:
     if fl["species_error"] not in ("x-mean", "full"):
         raise ConfigError("fluctuations.species_error", 'must be "x-mean" or "full" (got '
                           f"{fl['species_error']!r})")
+
+
+def _resolve_h_rtol(merged: dict) -> None:
+    """``numerics.h_rtol = "auto"``: min(H_RTOL_MAX, H_RTOL_RATIO min(v_rtol, f_atol)), so the
+    height fixed point's residue stays below the step controller's tolerances (at h_rtol =
+    1e-6 a run with v_rtol = f_atol = 1e-7 saw it in its error estimate and stopped at dt_min,
+    t = 0.08). A number must lie in (0, 1e-2]."""
+    nu = merged["numerics"]
+    if nu["h_rtol"] == "auto":
+        nu["h_rtol"] = min(H_RTOL_MAX, H_RTOL_RATIO * min(nu["v_rtol"], nu["f_atol"]))
+    elif isinstance(nu["h_rtol"], str):
+        raise ConfigError("numerics.h_rtol", f'must be "auto" or a number in (0, 1e-2] (got '
+                          f"{nu['h_rtol']!r})")
+    _num(merged, "numerics.h_rtol", 0.0, 1.0e-2, open_lo=True)
 
 
 def _resolve_plane_rtol(merged: dict) -> None:

@@ -47,6 +47,7 @@ def test_five_line_config_uses_the_paper_defaults(tmp_path):
     ("numerics.t_start=6000.0", "numerics.t_start"),
     ("numerics.t_start=-1.0", "numerics.t_start"),
     ("numerics.h_rtol=0.1", "numerics.h_rtol"),
+    ("numerics.h_rtol=tight", "numerics.h_rtol"),
 ])
 def test_bad_input_names_the_key(tmp_path, override, key):
     p = tmp_path / "c.toml"

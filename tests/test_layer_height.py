@@ -66,3 +66,21 @@ def test_height_and_centre_of_mass_converge_at_the_integrator_order(integrator, 
     err = np.array([np.abs(np.array(_final(integrator, dt)) - ref) for dt in dts])
     rates = np.log2(err[:-1] / err[1:])
     assert np.all(np.abs(rates - order) < 0.2), rates
+
+
+def test_a_tight_tolerance_tightens_the_height_fixed_point():
+    """numerics.h_rtol = "auto" is min(1e-6, 0.1 min(v_rtol, f_atol)): at v_rtol = f_atol =
+    1e-7 it is 1e-8, and the mixed binary runs past t = 0.08, where with h_rtol = 1e-6 the
+    fixed point's residue filled the error estimate and the steps fell to dt_min."""
+    from feseg.parallel import SimulationError
+
+    assert load_config(_case())["numerics.h_rtol"] == 1e-6
+    assert load_config(_case(v_rtol=1e-4, f_atol=1e-5))["numerics.h_rtol"] == 1e-6
+    tight = _case(t_end=0.2, v_rtol=1e-7, f_atol=1e-7)
+    assert load_config(tight)["numerics.h_rtol"] == pytest.approx(1e-8, rel=1e-12)
+    res = simulate(load_config(tight), None, comm=MPI.COMM_WORLD, progress=False,
+                   prefix="htight_")
+    assert res.t == pytest.approx(0.2)
+    with pytest.raises(SimulationError, match="dt_min"):
+        simulate(load_config({**tight, "numerics": {**tight["numerics"], "h_rtol": 1e-6}}),
+                 None, comm=MPI.COMM_WORLD, progress=False, prefix="htight_")
