@@ -6,7 +6,9 @@ with ``mixture.perturbation.amplitude = 0`` and ``fluctuations.enabled = true``,
 in ``fluctuations.seed``. Per member: the time the light and heavy centres of mass cross, the
 time the mode-1 amplitude of f_light reaches 0.05, its e-folding rate while 1e-3 < amp < 3e-2,
 the surface arrival of every species (the lid mean of f_i reaching 0.1 and 0.5), and the cost.
-The members are spread over the MPI ranks (each on one rank).
+The members are spread over the MPI ranks (each on one rank). The sections' members step with
+``fluctuations.landing = "direct"``, with which their documented ensembles were run; the box's
+with the default, "even" (``--set`` overrides either).
 
     .venv/bin/mpiexec -n 2 .venv/bin/python -m benchmarks.onset_fluctuations --seeds 1:8
     .venv/bin/mpiexec -n 2 .venv/bin/python -m benchmarks.onset_fluctuations \
@@ -63,6 +65,8 @@ def member_config(args: argparse.Namespace, seed: int) -> object:
             "output.every": args.every, "output.progress_every_s": args.progress,
             "output.profile_times": [], "output.xdmf_every": args.t_end,
             "output.checkpoint_every": args.checkpoint_every if args.out else 1e9}
+    if args.case != "box":  # the sections' documented ensembles were run with it
+        over["fluctuations.landing"] = "direct"
     if args.cells:
         over["numerics.cells"] = args.cells
     if args.cells_z:

@@ -230,7 +230,8 @@ if ROOT0:
 
 # +
 NOISE = ["mixture.perturbation={amplitude=0}", "fluctuations.enabled=true",
-         "fluctuations.seed=1", "numerics.bounds_tolerance=0.02"]
+         "fluctuations.seed=1", "numerics.bounds_tolerance=0.02",
+         "fluctuations.landing=direct"]  # as its documented run (the default is now "even")
 NOISE_MESH = FAST_MESH if ct.FAST else ["numerics.cells=24", "numerics.cells_z=20"]
 T_N = 150.0 if ct.FAST else 600.0
 noisy, wall_n = run("section_binary_r2_25deg_light_near_base.toml", "binary_noise", T_N,

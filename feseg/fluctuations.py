@@ -152,6 +152,7 @@ class Fluctuations:
         self.tau, self.seed = float(fl["interval"]), int(fl["seed"])
         self.level = interval_level(self.tau)
         self.ell = float(fl["correlation_length"])
+        self.landing = fl["landing"]
         # the section is an x-average over length_x; the box resolves x
         self.length_x = float(fl["length_x"]) if "x" not in model.MESH_AXES else 1.0
         msh = model.msh
@@ -258,16 +259,22 @@ class Fluctuations:
         return j if j >= 1 and abs(t / self.tau - j) <= TIME_TOL else None
 
     def landing_step(self, t: float, dt: float, t_end: float) -> float:
-        """The step from t: stretched or cut to land on the next kick time when that is closer
-        than 1.001 dt and before t_end (t_end itself is the stepper's). A landing that is
-        much shorter than dt restarts BDF2's step-ratio limit from it (a cost, not an error:
-        the next steps grow again by 2x each)."""
+        """The step from t toward the next kick time t_j (before t_end; t_end itself is the
+        stepper's). ``fluctuations.landing = "even"``: the n = ceil((t_j - t) / dt) steps left
+        to t_j are made equal, (t_j - t) / n, none longer than dt; ``"direct"``: dt, cut (or
+        stretched by up to 1e-3 dt) to land on t_j when it would pass it. A direct landing much
+        shorter than dt restarts the controller's growth limit (2x a step) from it: on the
+        noisy box 19 steps from t = 2 to 16 where the even landing takes 9 (one a kick from
+        t = 4, docs/instability-2d.md section 9)."""
         t_next = self.next_time(t)
         if t_next >= t_end - 1e-12 * max(1.0, t_end):
             return dt
-        if t_next - (t + dt) < 1e-3 * dt:
-            return t_next - t
-        return dt
+        gap = t_next - t
+        if gap - dt < 1e-3 * dt:
+            return gap
+        if self.landing == "direct":
+            return dt
+        return gap / math.ceil(gap / dt - 1e-3)
 
     def draw(self, j: int) -> None:
         """Fill xi_k with the Wiener increments of the impulse at t_j = j tau, the noise of

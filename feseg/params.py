@@ -110,6 +110,9 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # the box's step control judges the species error by its x-mean along each downslope
         # line (the rolls, which grow); "full": every node (docs/instability-2d.md section 9)
         "species_error": "x-mean",
+        # the steps to the next kick: "even" (equal, none longer than the controller's dt) or
+        # "direct" (the controller's dt, the last one cut to land: the ensembles of 2026-12)
+        "landing": "even",
     },
     # the hybrid run (feseg.handoff): the cross-section until the overturning is over, then the
     # column from the width-averaged state
@@ -571,6 +574,9 @@ def _validate_fluctuations(merged: dict) -> None:
                               "land on the kicks instead, docs/instability-2d.md section 9)")
     _resolve_plane_rtol(merged)
     _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
+    if fl["landing"] not in ("even", "direct"):
+        raise ConfigError("fluctuations.landing", 'must be "even" or "direct" (got '
+                          f"{fl['landing']!r})")
     if fl["species_error"] not in ("x-mean", "full"):
         raise ConfigError("fluctuations.species_error", 'must be "x-mean" or "full" (got '
                           f"{fl['species_error']!r})")

@@ -249,3 +249,23 @@ def test_bad_fluctuation_input_names_the_key(binary, over, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config({**binary, **over})
 
+
+
+def test_the_steps_to_a_kick_are_even_or_land_directly():
+    """fluctuations.landing: "even" makes the ceil(gap / dt) steps left to the next kick equal
+    (so no sliver of a step restarts the controller's growth), "direct" cuts the last one; a
+    kick at or after t_end is the stepper's business."""
+    fake = SimpleNamespace(tau=2.0, landing="even")
+    fake.next_time = lambda t: Fluctuations.next_time(fake, t)
+
+    def step(t: float, dt: float) -> float:
+        return Fluctuations.landing_step(fake, t, dt, 20.0)
+
+    assert step(8.0, 1.869) == pytest.approx(1.0)  # two steps of 1, not 1.869 + 0.131
+    assert step(8.0, 0.9) == pytest.approx(2.0 / 3.0)
+    assert step(8.0, 2.5) == pytest.approx(2.0)  # cut to the kick
+    assert step(8.0, 1.9995) == pytest.approx(2.0)  # stretched by < 1e-3 dt
+    assert step(19.0, 3.0) == 3.0  # the next kick is t_end's
+    fake.landing = "direct"
+    assert step(8.0, 1.869) == 1.869
+    assert step(9.869, 1.869) == pytest.approx(0.131)
