@@ -1,9 +1,11 @@
 """The noisy box's step control: the species error judged by its x-mean (the rolls) against
 every node ("full", the tau-resolved run) and against a 10x tighter x-mean run, paired (the same
-seed, so the same kicks).
+seed, so the same kicks), and the even landing on the kicks against the direct one.
 
 The box is the demo box's cross-section (2 d cells, h_min = 24, W = 20) on a shorter downslope
-length L = 8 (4 cells in x), 1 rank a run; the three runs behind the table:
+length L = 8 (4 cells in x), 1 rank a run; the runs behind the table (the first three with the
+former landing, ``direct``, with which they were run: add ``--set fluctuations.landing=direct``
+to repeat them today):
 
     .venv/bin/python -m benchmarks.onset_fluctuations --case box --seeds 1 --cells 0 \
         --cells-z 0 --cells-x 4 --set domain.length=8 --t-end 20 --every 1 \
@@ -13,6 +15,9 @@ length L = 8 (4 cells in x), 1 rank a run; the three runs behind the table:
     .venv/bin/python -m benchmarks.onset_fluctuations --case box --seeds 1 --cells 0 \
         --cells-z 0 --cells-x 4 --set domain.length=8 --t-end 20 --every 1 \
         --set numerics.f_atol=1e-4 --set numerics.v_rtol=1e-4 --tag boxval_l8_xmean_tight
+    .venv/bin/python -m benchmarks.onset_fluctuations --case box --seeds 1 --cells 0 \
+        --cells-z 0 --cells-x 4 --set domain.length=8 --t-end 20 --every 1 \
+        --tag boxval_l8_xmean_even
 
 and this script prints the paired table from their ``benchmarks/results/onset_fluctuations_*``
 files (the "full" run stops where it fails, at t = 6.08 on the bounds):
@@ -29,7 +34,8 @@ import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 RUNS = {"full": "boxval_l8_full", "x-mean": "boxval_l8_xmean",
-        "x-mean, 10x tighter": "boxval_l8_xmean_tight"}
+        "x-mean, 10x tighter": "boxval_l8_xmean_tight",
+        "x-mean, even landing": "boxval_l8_xmean_even"}
 KEYS = ("amp_light_1", "amp_light_2", "ycom_light")
 
 
@@ -71,6 +77,9 @@ def main() -> None:
     print("\nx-mean / x-mean 10x tighter:")
     print("\n".join(paired_table(runs["x-mean"][0], runs["x-mean, 10x tighter"][0],
                                  [4, 6, 10, 14, 20])))
+    print("\nx-mean, even landing (the default) / x-mean 10x tighter:")
+    print("\n".join(paired_table(runs["x-mean, even landing"][0],
+                                 runs["x-mean, 10x tighter"][0], [4, 6, 10, 14, 20])))
 
 
 if __name__ == "__main__":
