@@ -14,7 +14,9 @@ it with the shared :class:`feseg.stepper.Stepper` from ``numerics.t_start`` to `
   if no later one replaces it before the run fails: a run of a few seconds writes one, not a
   dozen), at t_end (a longer run resumes from the end, not from the last multiple), and on
   Ctrl-C (SIGINT) or SIGTERM: the run then stops after the current step with
-  :class:`Interrupted`, and ``--resume`` goes on from there.
+  :class:`Interrupted`, and ``--resume`` goes on from there. A second signal (either) stops
+  within the current Newton iteration (a box step can take minutes), keeping the last
+  checkpoint.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mpi4py import MPI
+from petsc4py import PETSc
 
 import feseg
 from feseg import checkpoint
@@ -102,12 +105,18 @@ class _Progress:
             print(msg, file=sys.stderr, flush=True)
 
 
+class _Abort(BaseException):
+    """Raised by a second SIGINT/SIGTERM wherever Python runs (inside a SNES callback PETSc
+    turns it into a ``PETSc.Error``): the run ends within the current Newton iteration."""
+
+
 class _StopSignal:
-    """SIGINT/SIGTERM set a flag that the step loop checks after each step (a second SIGINT
-    stops at once). Only installed in the main thread."""
+    """The first SIGINT/SIGTERM sets a flag that the step loop checks after each step; a
+    second one (either) raises :class:`_Abort`, which ends the step at once (``abort``). Only
+    installed in the main thread."""
 
     def __init__(self, comm: MPI.Comm):
-        self.comm, self.flag, self.old = comm, False, {}
+        self.comm, self.flag, self.abort, self.old = comm, False, False, {}
 
     def __enter__(self) -> _StopSignal:
         if threading.current_thread() is threading.main_thread():
@@ -116,12 +125,14 @@ class _StopSignal:
         return self
 
     def _handler(self, signum: int, frame: object) -> None:
-        if self.flag and signum == signal.SIGINT:
-            raise KeyboardInterrupt
+        if self.flag:
+            self.abort = True
+            raise _Abort
         self.flag = True
         if self.comm.rank == 0:
-            print("\nfeseg: interrupt: stopping after this step and writing a checkpoint "
-                  "(Ctrl-C again to abort without one)", file=sys.stderr, flush=True)
+            print("\nfeseg: interrupt: waiting for the current step to finish, then writing a "
+                  "checkpoint (a second Ctrl-C or SIGTERM stops within the current Newton "
+                  "iteration and keeps the last checkpoint)", file=sys.stderr, flush=True)
 
     def requested(self) -> bool:
         """Did any rank receive the signal? (collective; on one rank no MPI call: a pickled
@@ -205,6 +216,8 @@ def simulate(
 
     ck = (_Checkpointer(ck_path, model, comm, cfg, stats, stepper, rec, hist)
           if ck_path is not None else None)
+    if ck is not None and resume_t is not None:
+        ck.written_t = resume_t  # the checkpoint this run resumed from is on disk
     tic = time.perf_counter()
     try:
         with _StopSignal(comm) as stop:
@@ -217,6 +230,10 @@ def simulate(
                 if ck is not None:  # the last good checkpoint on disk, to resume from
                     ck.write_pending()
                 raise
+            except (_Abort, PETSc.Error):
+                if not stop.abort:
+                    raise
+                _aborted(ck, hist.newest.t)
             if ck is not None and hist.newest.t >= nu["t_end"] - 1e-9:  # not when cut short
                 ck.now(dt)  # at t_end: a longer run (--resume, a larger t_end) goes on from it
     finally:
@@ -314,6 +331,7 @@ class _Checkpointer:
         self.stats, self.stepper, self.rec, self.hist = stats, stepper, rec, hist
         self.last = time.perf_counter()  # the wall time of the last write (the start first)
         self.pending: tuple | None = None
+        self.written_t: float | None = None  # the t of the last checkpoint written
 
     def _snapshot(self, dt_next: float) -> tuple[History, dict, dict]:
         """What a checkpoint now holds (the states are never changed in place)."""
@@ -347,6 +365,7 @@ class _Checkpointer:
         tt = time.perf_counter()
         try:
             checkpoint.write(self.path, self.model.W, self.comm, self.cfg, *snap)
+            self.written_t = snap[1]["t"]
         finally:
             self.stats.output_s += time.perf_counter() - tt
 
@@ -384,6 +403,17 @@ def _rejected(a: Attempt, t: float, dt: float, q: int, stepper: Stepper, stats: 
             f"would be {dt_next:.3g}; numerics.dt_min = {nu['dt_min']:.3g}, "
             f"numerics.max_rejections = {nu['max_rejections']}): {a.why}")
     return dt_next
+
+
+def _aborted(ck: _Checkpointer | None, t: float) -> None:
+    """After a second signal: keep the last checkpoint (the one held in memory written, if
+    any) and stop with :class:`Interrupted`; the step from t is dropped."""
+    where = "no output folder, so no checkpoint"
+    if ck is not None:
+        ck.write_pending()
+        where = (f"the last checkpoint, t = {ck.written_t:.6g}, kept; continue with --resume"
+                 if ck.written_t is not None else "no checkpoint had been written")
+    raise Interrupted(f"stopped during the step from t = {t:.6g} ({where})") from None
 
 
 def _interrupt(ck: _Checkpointer | None, t: float, dt: float, comm: MPI.Comm) -> None:

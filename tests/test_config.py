@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -165,3 +166,16 @@ def test_plane_rtol_rejects_words_other_than_auto(tmp_path):
     p.write_text(BASE)
     with pytest.raises(ConfigError, match=r'numerics\.plane_rtol.*"auto" or a number in \[0, 1\]'):
         load_config(p, {"domain.kind": "cross-section", "numerics.plane_rtol": "tight"})
+
+
+CONFIGS = sorted((Path(__file__).resolve().parent.parent / "demos" / "configs").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+def test_every_shipped_config_loads(path):
+    """Every config in demos/configs is valid as shipped (the walled flume's with the pressure
+    floor its lid needs)."""
+    cfg = load_config(path)
+    assert cfg["numerics.t_end"] > 0.0
+    if path.stem.startswith("flume"):
+        assert cfg["domain.sides"] == "no-slip" and cfg["rheology.pressure_min"] == 0.5

@@ -262,3 +262,53 @@ def test_a_checkpoint_without_a_newer_sub_key_resumes(tmp_path):
                               "mode = 1, shift = 0.0, seed = 0, min_wavelength = 4.0}"])
     with pytest.raises(ConfigError, match=r"mixture\.perturbation"):
         simulate(other, tmp_path, progress=False, resume=True, prefix="cknew_")
+
+
+def test_a_second_signal_stops_within_the_newton_iteration(tmp_path):
+    """The first SIGTERM waits for the step, a second one ends the run inside the current
+    Newton iteration (here from inside SNES's residual callback, which PETSc turns into its
+    own error): Interrupted, the checkpoint held in memory (the wall gate shut) written and
+    named, the handlers restored."""
+    import h5py
+
+    from feseg.chute import ChuteModel
+    from feseg.params import load_config
+    from feseg.run import Interrupted, simulate
+
+    armed = [False]
+
+    class Model(ChuteModel):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            vec, (fn, args, kwargs) = self.snes.getFunction()
+
+            def residual(snes, x, f):
+                if armed[0]:
+                    armed[0] = False
+                    os.kill(os.getpid(), signal.SIGTERM)  # the first: wait for the step
+                    os.kill(os.getpid(), signal.SIGTERM)  # the second: stop now
+                fn(snes, x, f, *(args or ()), **(kwargs or {}))
+
+            self.snes.setFunction(residual, vec)
+
+    def arm(t, dt, a):
+        if a.why is None and t > 250.0 and not armed[0] and not hasattr(arm, "done"):
+            armed[0], arm.done = True, True
+
+    before = signal.getsignal(signal.SIGTERM)
+    import tomllib
+
+    cfg = load_config(tomllib.loads(CONFIG), ["numerics.t_end=600",
+                                              "output.checkpoint_every=100",
+                                              "output.checkpoint_wall_s=1e6"])
+    with pytest.raises(Interrupted, match="stopped during the step from t = ") as e:
+        simulate(cfg, tmp_path, progress=False, prefix="abort_", model_class=Model,
+                 on_attempt=arm)
+    import re
+
+    t_step, t_ck = (float(v) for v in re.search(
+        r"from t = ([\d.]+) \(the last checkpoint, t = ([\d.]+), kept", str(e.value)).groups())
+    assert t_step > 250.0 and 200.0 <= t_ck <= t_step  # the one due past 200 or 300
+    with h5py.File(tmp_path / "checkpoint.h5") as fh:
+        assert fh.attrs["t"] == pytest.approx(t_ck, rel=1e-5)  # the message has 6 digits
+    assert signal.getsignal(signal.SIGTERM) is before
