@@ -22,6 +22,7 @@ import csv
 import platform
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -113,8 +114,10 @@ class Run2D:
 
 def recorded_section_run(overrides: dict, base: dict | None = None, prefix: str = "s2d_",
                          outdir: str | Path | None = None, resume: bool = False,
-                         profile_times: tuple[float, ...] = ()) -> Run2D:
-    """Run the cross-section ``base`` + ``overrides`` serially; record every attempt.
+                         profile_times: tuple[float, ...] = (),
+                         before_attempt: Callable[[float], None] | None = None) -> Run2D:
+    """Run the cross-section ``base`` + ``overrides`` serially; record every attempt
+    (``before_attempt(t_n)`` is called first at each, with its start time t_n).
 
     ``profile_times``: at the first accepted step at or after each of these times, the
     width-averaged profile of I (and y) is stored in ``extras["I_profiles"][t]``, and the
@@ -137,6 +140,8 @@ def recorded_section_run(overrides: dict, base: dict | None = None, prefix: str 
             self._p_y_ref = Vp.tabulate_dof_coordinates()[:, 0].copy()  # at h = h_ref
 
     def on_attempt(t_n: float, dt: float, a) -> None:
+        if before_attempt is not None:
+            before_attempt(t_n)
         m = models[-1]
         arr = m.w.x.array
         if np.all(np.isfinite(arr)):
@@ -320,7 +325,16 @@ def study_dt(t0: float, t1: float, dts: list[float], work: Path,
     over = {"numerics.t_end": t1, "output.every": 5.0, "output.checkpoint_every": t0,
             "output.checkpoint_wall_s": 0.0, **(extra or {})}
     ref_dir = work / "adaptive"
-    ref = recorded_section_run(over, prefix="s2d_dt_ad_", outdir=ref_dir)
+    # the checkpoint at t0 restarts each fixed-dt run; the run also writes one at t_end, so it
+    # is copied as soon as it is on disk (at the first attempt from past t0)
+    ck = ref_dir / "checkpoint_t0.h5"
+    ck.unlink(missing_ok=True)
+
+    def keep_t0(t_n: float) -> None:
+        if t_n > t0 and not ck.exists():
+            shutil.copy(ref_dir / "checkpoint.h5", ck)
+
+    ref = recorded_section_run(over, prefix="s2d_dt_ad_", outdir=ref_dir, before_attempt=keep_t0)
     out = []
     acc = ref.accepted
     row = {"integrator": "bdf2", "mode": "adaptive", "dt": "", "status":
@@ -334,10 +348,8 @@ def study_dt(t0: float, t1: float, dts: list[float], work: Path,
     _obs(row, ref, t1)
     out.append(row)
     print(row, flush=True)
-    # the checkpoint at t0 restarts each fixed-dt run (its history cut to one state: BDF1
-    # first, as from t = 0)
-    ck = ref_dir / "checkpoint_t0.h5"
-    shutil.copy(ref_dir / "checkpoint.h5", ck)  # written at t0 (checkpoint_every = t0)
+    # each fixed-dt run from the checkpoint at t0, its history cut to one state (BDF1 first,
+    # as from t = 0)
     for integ in ("bdf1", "bdf2"):
         for dt in dts:
             d = work / f"{integ}_{dt:g}"

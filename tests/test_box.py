@@ -262,9 +262,16 @@ def test_outputs_of_a_box_run(outdir):
         written = {p.name for p in plot_run(outdir)}
         assert {"snapshots.png", "snapshots_xy.png", "profiles.png"} <= written
     comm.Barrier()
-    # the checkpoint is written past t = 1 (not at t_end): resumed to the same t_end = 2, the
-    # run continues from it (not from t = 0) on the first run's steps to its last row
-    resumed = simulate(load_config(copy.deepcopy(cfg)), outdir, comm=comm, progress=False,
+    # the finished run's checkpoint is at t_end; a run cut short a step before the end (the
+    # tests' stand-in for a kill) leaves its last one past t = 1, and resumed to the same
+    # t_end = 2 it continues from there (not from t = 0) on the first run's steps to its last row
+    if comm.rank == 0:
+        with h5py.File(outdir / "checkpoint.h5") as fh:
+            assert fh.attrs["t"] == pytest.approx(2.0)
+    cut = outdir / "cut"
+    simulate(load_config(copy.deepcopy(cfg)), cut, comm=comm, progress=False,
+             prefix="boxcut_", stop_after_steps=first.stats.steps - 1)
+    resumed = simulate(load_config(copy.deepcopy(cfg)), cut, comm=comm, progress=False,
                        prefix="boxres_", resume=True)
     assert 1.0 <= resumed.rows[0]["t"] and resumed.rows[-1]["t"] == pytest.approx(2.0)
     a, b = first.rows[-1], resumed.rows[-1]

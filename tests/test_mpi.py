@@ -176,11 +176,12 @@ def test_outputs_of_a_parallel_run(binary, outdir):
         assert geometry and geometry[0][0] == cells + 1
         values = [s for n, s in shapes if "f_light" in n]
         assert len(values) == 3 and all(s[0] == cells + 1 for s in values)
-        # the checkpoint (at the first step end past t = 150): the state history, who wrote it
+        # the checkpoint (the last one at t_end = 200, after the one past t = 150): the state
+        # history, who wrote it
         with h5py.File(outdir / "checkpoint.h5") as fh:
             assert int(fh.attrs["ranks"]) == comm.size
             t_ck = float(fh.attrs["t"])
-            assert 150.0 <= t_ck < 200.0
+            assert t_ck == pytest.approx(200.0)
             hist_t = fh["hist_t"][()]
             assert 1 <= hist_t.size <= 3 and hist_t[0] == t_ck
             assert fh["hist_h"].shape == hist_t.shape
