@@ -85,21 +85,6 @@ def parallel_safe(comm) -> None:
     sys.excepthook = abort
 
 
-def parallel_exit(comm) -> None:
-    """End a demo run under ``mpiexec`` on every rank together, without the exit handlers.
-
-    With every run reused, rank 0 alone does PETSc work (the plots, the stability scan on
-    COMM_SELF), and PETSc's finalisation then waited in a reduction on rank 0 while rank 1 was
-    already in MPI_Finalize (seen with gdb: PetscGarbageCleanup in PetscFinalize): a hang after
-    the demo had finished. All outputs are written and closed here, so the ranks leave together.
-    """
-    if comm.size == 1:
-        return
-    sys.stdout.flush()
-    sys.stderr.flush()
-    comm.Barrier()
-    os._exit(0)
-
 
 def output_root(demo: str) -> Path:
     """Output folder of a demo: ``--out DIR``, else ``$FESEG_DEMO_OUT``, else ``out_<demo>``."""

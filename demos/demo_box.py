@@ -161,5 +161,4 @@ if ROOT0:
         "verdict": "oblique modes decay, streamwise rolls grow at the section's rate"}
     checks.write(root)
     checks.assert_all()
-ct.parallel_exit(comm)
 # -

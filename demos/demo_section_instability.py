@@ -302,5 +302,4 @@ if ROOT0:
                          "ranks": comm.size})
     checks.write(root)
     checks.assert_all()
-ct.parallel_exit(comm)
 # -

@@ -19,6 +19,13 @@ try:
     import dolfinx_solver  # noqa: F401  (must come first: loads the bundled MPI/PETSc)
 
     import dolfinx
+
+    # SLEPc is initialised by its first import and finalised at exit on the ranks that
+    # imported it. Imported on rank 0 alone (feseg stability, a demo whose runs are all reused:
+    # rank 0 alone does the eigenproblems, on COMM_SELF), its finalisation waited in a
+    # collective MPI_Comm_dup on COMM_WORLD that the other ranks, already in MPI_Finalize,
+    # never joined: the exit hang. Imported here on every rank (22 ms), all finalise alike.
+    import slepc4py.SLEPc  # noqa: F401
 finally:
     if _gc_enabled:
         gc.enable()
