@@ -72,6 +72,8 @@ class BoxModel(CrossSectionModel):
         self.length = cfg["domain.length"]
         self.nx = cells_x(cfg)
         super().__init__(cfg, comm, prefix=prefix, source=source, physics=physics)
+        if self.fluctuations is not None:
+            self._build_species_lines()
 
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
@@ -132,6 +134,16 @@ class BoxModel(CrossSectionModel):
         self._scalar_forms.append(fem.form(self._cl_out["rho_b"] * self.dx))
         self._build_line_sums()
 
+    def _build_species_lines(self) -> None:
+        """The downslope line of every species node and the lumped mass of its owned nodes and
+        of each line, for :meth:`controlled_species_error` (with fluctuations only)."""
+        fl = self.fluctuations
+        n = fl.Vf.dofmap.index_map.size_local
+        self._f_line, self._f_lines = self._line_index(fl.Vf.tabulate_dof_coordinates(), n)
+        self._f_mass = fl.node_mass[:n]
+        self._f_line_mass = self._summed_lines(self._f_mass[None, :], self._f_line[:n],
+                                               self._f_lines)[0]
+
     def _build_line_sums(self) -> None:
         """The lumped Q2 mass M_i of the owned velocity nodes and the global index of their
         downslope line (y, z), for the x-averages of :meth:`kx_energies`."""
@@ -183,13 +195,6 @@ class BoxModel(CrossSectionModel):
         if self.cfg["fluctuations.species_error"] == "full":
             return e_f
         fl = self.fluctuations
-        if not hasattr(self, "_f_line"):
-            X = fl.Vf.tabulate_dof_coordinates()
-            n = fl.Vf.dofmap.index_map.size_local
-            self._f_line, self._f_lines = self._line_index(X, n)
-            self._f_mass = fl._m_ref[:n]
-            self._f_line_mass = self._summed_lines(self._f_mass[None, :], self._f_line[:n],
-                                                   self._f_lines)[0]
         bs = fl.Vf.dofmap.index_map_bs
         n = self._f_mass.size
         ef = e_f.reshape(-1, bs)

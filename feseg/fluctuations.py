@@ -234,6 +234,11 @@ class Fluctuations:
         self._m_ref, self._m_h = m.array[::bs].copy(), self.model.h
         self._n_owned_nodes = self.Vf.dofmap.index_map.size_local
 
+    @property
+    def node_mass(self) -> np.ndarray:
+        """m_a = int v_a of the species nodes (owned, then ghosts) at the reference height."""
+        return self._m_ref
+
     def smoothed_error(self, e_f: np.ndarray) -> np.ndarray:
         """(M + ell^2 K)^{-1} M e_f: the species error as the step controller sees it. The
         grains' noise is resolved down to ell, and the response of a kicked sharp interface

@@ -140,6 +140,8 @@ _CHOICES = {
     # feseg.linear_solvers takes its SOLVERS from here (params imports no PETSc)
     "numerics.linear_solver": ("auto", "mumps", "superlu_dist", "petsc", "schur-lu",
                                "schur-gamg"),
+    "fluctuations.species_error": ("x-mean", "full"),
+    "fluctuations.landing": ("even", "direct"),
 }
 INITIAL_KINDS = ("mixed", "heavy-near-base", "light-near-base")
 
@@ -574,12 +576,8 @@ def _validate_fluctuations(merged: dict) -> None:
                               "land on the kicks instead, docs/instability-2d.md section 9)")
     _resolve_plane_rtol(merged)
     _num(merged, "fluctuations.correlation_length", 0.0, 20.0)
-    if fl["landing"] not in ("even", "direct"):
-        raise ConfigError("fluctuations.landing", 'must be "even" or "direct" (got '
-                          f"{fl['landing']!r})")
-    if fl["species_error"] not in ("x-mean", "full"):
-        raise ConfigError("fluctuations.species_error", 'must be "x-mean" or "full" (got '
-                          f"{fl['species_error']!r})")
+    _choice(merged, "fluctuations.landing")
+    _choice(merged, "fluctuations.species_error")
 
 
 def _resolve_h_rtol(merged: dict) -> None:
