@@ -46,8 +46,8 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from feseg.box import BoxModel
-from feseg.linear_solvers import ksp_options, split_index_sets
+from feseg.fem.linear_solvers import ksp_options, split_index_sets
+from feseg.models.box import BoxModel
 from feseg.params import load_config
 
 CONFIG = "demos/configs/box_binary_r2_25deg_light_near_base.toml"
@@ -126,7 +126,7 @@ def lu(cells: list[int]) -> None:
 
 
 def node_split(W, pm, multiplier: bool) -> tuple[PETSc.IS, PETSc.IS]:
-    """The splits of :func:`feseg.linear_solvers.split_index_sets` with [u, f] node by node,
+    """The splits of :func:`feseg.fem.linear_solvers.split_index_sets` with [u, f] node by node,
     block size 3 + N - 1 and a near-null space (see ``schur-gamg-node``)."""
     comm = pm.comm
     _, p1 = split_index_sets(W, pm, multiplier)
@@ -237,9 +237,9 @@ def picard_matrix(m, state) -> PETSc.Mat:
     state, tau = 2 eta_e D(du), everything else (inertia, buoyancy, transport) as in J."""
     import dolfinx.fem.petsc as fp
 
-    from feseg import rheology
-    from feseg.forms import cauchy_stress
-    from feseg.mixture_flow import Tests
+    from feseg.physics import rheology
+    from feseg.physics.forms import cauchy_stress
+    from feseg.physics.mixture import Tests
 
     w_e = fem.Function(m.W)
     w_e.x.array[:] = state

@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from feseg.output import read_csv
-from feseg.timeseries import crossing
-from feseg.timeseries import e_folding_rate as rate
+from feseg.io.output import read_csv
+from feseg.io.timeseries import crossing
+from feseg.io.timeseries import e_folding_rate as rate
 
 WINDOWS = ((50.0, 150.0), (100.0, 250.0))
 

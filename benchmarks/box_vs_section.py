@@ -6,7 +6,7 @@ Reads the two runs' diagnostics.csv and prints, at the box's output times, y_com
 species in both, the box's in-plane energy split (ke_kx0, ke_kx_nonzero) and the section's
 ke_plane; the e-folding rates of ke_kx0 and ke_kx_nonzero over the windows where they grow or
 decay steadily; and the crossing times (y_com,light = y_com,heavy, linear interpolation; inf
-if none; :mod:`feseg.timeseries`). With ``--png`` it draws the energies (semilog) and y_com(t)
+if none; :mod:`feseg.io.timeseries`). With ``--png`` it draws the energies (semilog) and y_com(t)
 of both. The runs of the doc:
 
     mpiexec -n 2 feseg run demos/configs/box_binary_r2_25deg_light_near_base.toml --out BOX_DIR
@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from feseg.output import read_csv
-from feseg.timeseries import crossing
-from feseg.timeseries import e_folding_rate as rate
+from feseg.io.output import read_csv
+from feseg.io.timeseries import crossing
+from feseg.io.timeseries import e_folding_rate as rate
 
 
 def main() -> None:

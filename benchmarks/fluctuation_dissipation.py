@@ -1,4 +1,4 @@
-"""Fluctuation-dissipation of the grains' noise (feseg/fluctuations.py): pure diffusion with
+"""Fluctuation-dissipation of the grains' noise (feseg/physics/fluctuations.py): pure diffusion with
 the stochastic flux in a periodic cross-section, against the binomial count seen through the FE
 mass matrix.
 
@@ -33,11 +33,11 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from feseg.cross_section import CrossSectionModel
-from feseg.fluctuations import GRAIN_VOLUME
-from feseg.mixture_flow import NewtonianMixture
+from feseg.fem.periodic import PeriodicMap
+from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
-from feseg.periodic import PeriodicMap
+from feseg.physics.fluctuations import GRAIN_VOLUME
+from feseg.physics.mixture import NewtonianMixture
 from feseg.run import simulate
 
 # pure diffusion in a 4 x 16 d periodic section of 1 d cells: the fastest discrete mode decays

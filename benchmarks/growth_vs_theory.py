@@ -7,9 +7,9 @@ A(t) = ``amp_light_1``, the amplitude of z-mode 1 of the depth-averaged f_light,
 
     s = ln(A(t2) / A(t1)) / (t2 - t1)                     (the window [t1, t2] per table)
 
-against the frozen-time linear theory of the column (:mod:`feseg.linear_stability`), sigma(t)
-of the 1D state at t on the same cells in y (:func:`feseg.stability_scan.sigma_along`). Three
-comparisons:
+against the frozen-time linear theory of the column (:mod:`feseg.analysis.linear_stability`),
+sigma(t) of the 1D state at t on the same cells in y
+(:func:`feseg.analysis.stability_scan.sigma_along`). Three comparisons:
 
 1. **Frozen base in both calculations** (the like-with-like verification). The column runs to
    t0 = 100; the cross-section starts there from the column state (u_x, p = P, f, h) plus
@@ -69,8 +69,8 @@ from benchmarks import STUDY_CONTROLLER
 from feseg.params import Config, load_config
 
 if TYPE_CHECKING:
-    from feseg.cross_section import CrossSectionModel
-    from feseg.linear_stability import FourierStability, Mode
+    from feseg.analysis.linear_stability import FourierStability, Mode
+    from feseg.models.section import CrossSectionModel
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "demos" / "configs" / "section_binary_r2_25deg_light_near_base.toml"
@@ -193,8 +193,8 @@ def _one_d(space: object, sub: int | None) -> tuple[np.ndarray, np.ndarray]:
 def _column_theory(c: Case) -> tuple[FourierStability, float]:
     """The frozen-time linear theory about the column state w0 at t0 = ``c.t0`` (the demo
     config's column on ``c.ny`` cells, steps capped at ``c.dt_max``), and h(t0)."""
-    from feseg.linear_stability import FourierStability
-    from feseg.stability_scan import (
+    from feseg.analysis.linear_stability import FourierStability
+    from feseg.analysis.stability_scan import (
         column_config,
         column_evolution,
         set_base_from_column,
@@ -215,7 +215,7 @@ def _column_theory(c: Case) -> tuple[FourierStability, float]:
 def _rightmost_mode(stab: FourierStability, lam: float) -> tuple[complex, Mode]:
     """(sigma, eigenpair) of the rightmost eigenvalue at wavelength ``lam``, the pair from a
     shift just right of sigma."""
-    from feseg.stability_scan import rightmost
+    from feseg.analysis.stability_scan import rightmost
 
     sig = rightmost(stab, lam, 0.5)
     mode = stab.growth_rates(lam, target=sig.real + 1e-4, nev=2)[0]
@@ -235,7 +235,7 @@ def _frozen_base_force(model: CrossSectionModel, tests: tuple) -> object:
     import ufl
     from dolfinx import fem
 
-    from feseg.mixture_flow import Tests
+    from feseg.physics.mixture import Tests
 
     model.w_base = fem.Function(model.W)
     cl = model.closures(model.w_base)
@@ -280,7 +280,7 @@ def _set_seeded_state(model: CrossSectionModel, stab: FourierStability, mode: Mo
 def _seeded_class(c: Case, stab: FourierStability, mode: Mode, eps: float, h0: float) -> type:
     """The :class:`CrossSectionModel` subclass started from the column state plus eps x
     ``mode`` at h0 (see :func:`eigen_seeded_model`)."""
-    from feseg.cross_section import CrossSectionModel
+    from feseg.models.section import CrossSectionModel
 
     k = 2.0 * math.pi / c.wavelength
 
@@ -357,9 +357,9 @@ def theory_path(ny: int, dt_max: float, out: Path = RUNS) -> Path:
 def run_theory(ny: int, dt_max: float, t_end: float = T_END, every: float = 2.0,
                wavelengths: tuple[float, ...] = (20.0, 10.0), out: Path = RUNS) -> Path:
     """sigma(t) at each wavelength along the column run of the demo config on ``ny`` cells
-    (:func:`feseg.stability_scan.sigma_along`, base times 0, every, .., t_end), cached as npz
-    with its wall time."""
-    from feseg.stability_scan import sigma_along
+    (:func:`feseg.analysis.stability_scan.sigma_along`, base times 0, every, .., t_end), cached as
+    npz with its wall time."""
+    from feseg.analysis.stability_scan import sigma_along
 
     out.mkdir(parents=True, exist_ok=True)
     cfg = load_config(CONFIG, {**SOLVER, "numerics.cells": ny})
@@ -380,9 +380,9 @@ def load_run(name: str, out: Path = RUNS) -> tuple[np.ndarray, np.ndarray, dict]
 
 
 def load_theory(ny: int, dt_max: float, out: Path = RUNS) -> tuple[object, float]:
-    """The cached :class:`feseg.stability_scan.Evolution` of :func:`run_theory`, and its wall
-    time."""
-    from feseg.stability_scan import Evolution
+    """The cached :class:`feseg.analysis.stability_scan.Evolution` of :func:`run_theory`, and its
+    wall time."""
+    from feseg.analysis.stability_scan import Evolution
 
     d = np.load(theory_path(ny, dt_max, out))
     return Evolution(d["times"], d["heights"], d["wavelengths"], d["sigma"],
@@ -408,8 +408,8 @@ INTRO = """# The cross-section's growth of one mode against the linear theory
 Issue 9 §1, "the cross-section against linear theory". Case, method and commands:
 `benchmarks/growth_vs_theory.py` (its docstring). Figure: `docs/figures/growth_vs_theory.png`.
 A(t) = `amp_light_1`; measured rate s = ln(A(t2)/A(t1))/(t2 − t1); theory: the rightmost
-eigenvalue σ of the frozen-time problem of the column state (`feseg.linear_stability`) on the
-same cells in y.
+eigenvalue σ of the frozen-time problem of the column state (`feseg.analysis.linear_stability`) on
+the same cells in y.
 
 ## Reading
 
@@ -578,8 +578,8 @@ def plot(path: Path, out: Path = RUNS) -> None:
     (t - t0)); (b) from rest, exp(int sigma dt) along the column's evolution and the frozen-time
     line sigma(t_mid)(t - t_mid) through the window's middle; (c) d ln A/dt against sigma(t),
     from rest and from the eigenmode seeded at t0 = 100 (the base evolving in both)."""
-    from feseg.plotting import DPI, _pyplot
-    from feseg.stability_scan import cumulative_growth
+    from feseg.analysis.stability_scan import cumulative_growth
+    from feseg.io.plotting import DPI, _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(14.5, 3.9))

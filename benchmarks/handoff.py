@@ -33,7 +33,7 @@ import numpy as np
 
 from benchmarks import STUDY_CONTROLLER
 from feseg.handoff import simulate_hybrid
-from feseg.output import read_csv
+from feseg.io.output import read_csv
 from feseg.params import load_config
 from feseg.run import simulate
 
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def figure(cols: dict, res: dict, path: Path) -> None:
     """y_com(t) of the three runs."""
-    from feseg.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.6))

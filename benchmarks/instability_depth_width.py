@@ -1,7 +1,7 @@
 """How the light-near-base instability depends on the layer depth H and on the box width W.
 
-Linear stability (:mod:`feseg.linear_stability`) of the binary light-near-base column (ratio 2,
-25 deg, 50/50, heavy over light), at 2 cells per d as in the demos.
+Linear stability (:mod:`feseg.analysis.linear_stability`) of the binary light-near-base column
+(ratio 2, 25 deg, 50/50, heavy over light), at 2 cells per d as in the demos.
 
 * **Depth.** For H = h_min from 4 to 48 d the base is the column started in steady Bagnold
   flow with the sharp two-layer composition and run to t = ``--base-time`` (default 10: the
@@ -35,9 +35,9 @@ import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 
 import numpy as np
 
-from feseg.initial import bagnold_velocity
+from feseg.analysis.stability_scan import scan
+from feseg.models.initial import bagnold_velocity
 from feseg.params import load_config
-from feseg.stability_scan import scan
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -114,7 +114,7 @@ def write_csv(path: Path, rows: list[dict], command: str) -> None:
 
 def figure(rows: list[dict], path: Path) -> None:
     """sigma_max and lambda_max / h against H."""
-    from feseg.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, _pyplot
 
     plt = _pyplot()
     h = np.array([r["h"] for r in rows])

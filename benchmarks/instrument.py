@@ -3,7 +3,8 @@
 :func:`recorded_run` runs :func:`feseg.run.simulate` with its two instrumentation hooks, and
 changes nothing in feseg:
 
-* ``model_class``: a :class:`~feseg.chute.ChuteModel` subclass whose ``solve`` notes the SNES
+* ``model_class``: a :class:`~feseg.models.column.ChuteModel` subclass whose ``solve`` notes the
+SNES
   reason, the iterations and the grid height of every Newton solve (a step attempt makes one
   solve per iterate of the layer-height fixed point);
 * ``on_attempt(t_n, dt, attempt)``: called by the time loop after every step attempt; it
@@ -27,7 +28,7 @@ from mpi4py import MPI
 import numpy as np
 
 import feseg.run as frun
-from feseg.chute import ChuteModel
+from feseg.models.column import ChuteModel
 from feseg.params import load_config
 
 MAIN_CASE = {

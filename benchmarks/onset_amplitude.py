@@ -31,9 +31,9 @@ from mpi4py import MPI
 import numpy as np
 
 from benchmarks import STUDY_CONTROLLER
+from feseg.io.timeseries import crossing
 from feseg.params import load_config
 from feseg.run import simulate
-from feseg.timeseries import crossing
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "demos" / "configs" / "section_binary_r2_25deg_light_near_base.toml"
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def figure(rows: list[dict], slope: float, icpt: float, path: Path) -> None:
     """t_cross against A (log axis), the fit, the seeds, the DEM window."""
-    from feseg.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, _pyplot
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.0, 3.4))

@@ -39,10 +39,10 @@ from mpi4py import MPI
 
 import numpy as np
 
-from feseg.output import read_csv
+from feseg.io.output import read_csv
+from feseg.io.timeseries import crossing, e_folding_rate, first_reaching
 from feseg.params import load_config, parse_override
 from feseg.run import SimulationError, simulate
-from feseg.timeseries import crossing, e_folding_rate, first_reaching
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = {

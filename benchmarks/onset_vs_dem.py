@@ -32,9 +32,9 @@ import h5py
 import numpy as np
 
 from benchmarks.onset_fluctuations import CONFIGS, RESULTS
-from feseg.output import read_csv
+from feseg.io.output import read_csv
+from feseg.io.plotting import CMAP, T_LABEL, YCOM_LABEL, pyplot, spacetime_map, species_colour
 from feseg.params import load_config
-from feseg.plotting import CMAP, T_LABEL, YCOM_LABEL, pyplot, spacetime_map, species_colour
 from feseg.run import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -82,7 +82,7 @@ def dispersion() -> dict:
     path = OUT / "dispersion.npz"
     if path.exists():
         return dict(np.load(path))
-    from feseg.stability_scan import scan
+    from feseg.analysis.stability_scan import scan
 
     cfg = load_config(CONFIGS["binary"].parent / "binary_r2_25deg_light_near_base.toml", {
         "numerics.cells": 48, "rheology.pressure_min": 0.5, "output.progress_every_s": 0.0})

@@ -20,7 +20,7 @@ and splits the CPU time of its outputs (diagnostics rows, profile sets, XDMF fra
 checkpoints, the interpolating polynomial) by timing those functions (thread CPU seconds, a
 timer around each call: ~1 us per call of overhead, no profiler).
 ``--lu mumps`` replaces feseg's choice of direct solver (PETSc's own LU in serial) by another
-factorisation package, through a :class:`~feseg.chute.ChuteModel` subclass passed as
+factorisation package, through a :class:`~feseg.models.column.ChuteModel` subclass passed as
 ``model_class`` (it sets the LU package of the SNES's PC after set-up): an experiment for the
 serial case, where MUMPS' per-factorisation overhead dominates these small banded systems.
 """
@@ -37,7 +37,7 @@ import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 from mpi4py import MPI
 
 from benchmarks.work_precision import MAIN_CASE, feseg_overrides
-from feseg.chute import ChuteModel
+from feseg.models.column import ChuteModel
 from feseg.params import load_config
 from feseg.run import simulate
 
@@ -94,7 +94,7 @@ def profile(cells: int, degree: int, tol: float, every: float = 10.0,
         st, lambda f, n: n == "solve" and "petsc" in f.lower())
     if snes == 0.0:  # cProfile names builtins "<method 'solve' of 'petsc4py.PETSc.SNES' ...>"
         snes = _cum(st, lambda f, n: "petsc4py.PETSc.SNES" in n and "solve" in n)
-    emit = _cum(st, lambda f, n: f.endswith("feseg/recorder.py") and n == "emit")
+    emit = _cum(st, lambda f, n: f.endswith("feseg/stepping/recorder.py") and n == "emit")
     s = res.stats
     out = {"cells": cells, "degree": degree, "tol": tol, "wall_s": wall, "setup_s": s.setup_s,
            "solve_s": s.solve_s, "output_s": s.output_s, "steps": s.steps,
@@ -109,19 +109,20 @@ def profile(cells: int, degree: int, tol: float, every: float = 10.0,
 
 #: the output parts of ``--outputs``: (label, module, class or None, function)
 OUTPUT_PARTS = [
-    ("diagnostics rows", "feseg.recorder", "Recorder", "_diag_row"),
-    ("  of which ChuteModel.scalars", "feseg.chute", "ChuteModel", "scalars"),
-    ("  ChuteModel.profiles (f rows and profile sets)", "feseg.chute", "ChuteModel", "profiles"),
-    ("  of which density_inversion", "feseg.recorder", None, "density_inversion"),
-    ("  of which DiagnosticsCSV.write", "feseg.output", "DiagnosticsCSV", "write"),
-    ("raw and averaged profiles", "feseg.recorder", "Recorder", "_profile"),
-    ("XDMF frames (queue)", "feseg.recorder", "Recorder", "_queue_frame"),
-    ("flushes at checkpoints", "feseg.recorder", "Recorder", "flush"),
-    ("  of which fields.h5/.xdmf", "feseg.output", "FieldsXDMF", "flush"),
-    ("checkpoint writes", "feseg.checkpoint", None, "write"),
-    ("interpolating polynomial (outputs and predictor)", "feseg.stepper", "History",
+    ("diagnostics rows", "feseg.stepping.recorder", "Recorder", "_diag_row"),
+    ("  of which ChuteModel.scalars", "feseg.models.column", "ChuteModel", "scalars"),
+    ("  ChuteModel.profiles (f rows and profile sets)", "feseg.models.column", "ChuteModel",
+     "profiles"),
+    ("  of which density_inversion", "feseg.stepping.recorder", None, "density_inversion"),
+    ("  of which DiagnosticsCSV.write", "feseg.io.output", "DiagnosticsCSV", "write"),
+    ("raw and averaged profiles", "feseg.stepping.recorder", "Recorder", "_profile"),
+    ("XDMF frames (queue)", "feseg.stepping.recorder", "Recorder", "_queue_frame"),
+    ("flushes at checkpoints", "feseg.stepping.recorder", "Recorder", "flush"),
+    ("  of which fields.h5/.xdmf", "feseg.io.output", "FieldsXDMF", "flush"),
+    ("checkpoint writes", "feseg.stepping.checkpoint", None, "write"),
+    ("interpolating polynomial (outputs and predictor)", "feseg.stepping.stepper", "History",
      "polynomial"),
-    ("close (last flush)", "feseg.recorder", "Recorder", "close"),
+    ("close (last flush)", "feseg.stepping.recorder", "Recorder", "close"),
 ]
 
 

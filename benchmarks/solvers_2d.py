@@ -226,7 +226,7 @@ def dofs_worker(ny: int, pkg: str, repeats: int) -> dict:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from feseg.cross_section import CrossSectionModel
+    from feseg.models.section import CrossSectionModel
     from feseg.params import load_config
 
     nz = ny * 5 // 6

@@ -548,8 +548,8 @@ def study_surface() -> list[dict]:
 # ----------------------------------------------------------------------------- rest
 def study_rest(cells: int = 50, t_end: float = 50.0) -> list[dict]:
     """The start from rest: shear_rate_eps against the early velocity and Newton iterations."""
-    from feseg import analytic
     from feseg.params import DEFAULTS
+    from feseg.reference import analytic
 
     rh = DEFAULTS["rheology"]
     theta = math.radians(25.0)

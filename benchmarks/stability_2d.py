@@ -32,7 +32,7 @@ from mpi4py import MPI
 import numpy as np
 
 import feseg.run as frun
-from feseg.cross_section import CrossSectionModel
+from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
 
 RESULTS = Path(__file__).parent / "results"

@@ -1,6 +1,6 @@
 """The van Keken et al. (1997) Rayleigh-Taylor benchmark (cases 1a, 1b, 1c) through feseg's own
-cross-section machinery: :class:`feseg.cross_section.CrossSectionModel` with the constant-
-viscosity closures :class:`feseg.mixture_flow.NewtonianMixture`, the shared weak form, SUPG
+cross-section machinery: :class:`feseg.models.section.CrossSectionModel` with the constant-
+viscosity closures :class:`feseg.physics.mixture.NewtonianMixture`, the shared weak form, SUPG
 transport and the adaptive BDF2 stepper of :func:`feseg.run.simulate`. No form is rewritten here.
 
 Set-up (van Keken et al. 1997, J. Geophys. Res. 102(B10), 22477; the mesh coordinate y is
@@ -63,10 +63,10 @@ from mpi4py import MPI
 
 import numpy as np
 
-from feseg import rt_theory
-from feseg.cross_section import CrossSectionModel
-from feseg.mixture_flow import NewtonianMixture
+from feseg.models.section import CrossSectionModel
 from feseg.params import Config, load_config
+from feseg.physics.mixture import NewtonianMixture
+from feseg.reference import rt_theory
 from feseg.run import SimulationError, simulate
 
 RESULTS = Path(__file__).parent / "results" / "van_keken.csv"
@@ -102,7 +102,7 @@ def ramberg_growth_rate(visc_ratio: float, h1: float = HEIGHT - H_LIGHT, h2: flo
                         wavelength: float = 2 * WIDTH) -> float:
     """Stokes growth rate of two layers between no-slip plates in units of delta rho g h /
     eta_top (Ramberg 1968; Gerya 2010): heavy fluid 1 (h1, eta_1 = 1) over light fluid 2 (h2,
-    eta_2 = visc_ratio), :func:`feseg.rt_theory.ramberg_growth_rate`."""
+    eta_2 = visc_ratio), :func:`feseg.reference.rt_theory.ramberg_growth_rate`."""
     return abs(rt_theory.ramberg_growth_rate(h1, h2, wavelength, 1.0, visc_ratio, 1.0))
 
 

@@ -27,7 +27,7 @@ information; the command that produced it is in its header comment. The referenc
 ``benchmarks/results/reference_1d.npz`` (``--new-reference`` recomputes it).
 
 feseg profiles at exact times come from the interpolated state that feseg uses for its own
-outputs: the worker subclasses :class:`feseg.chute.ChuteModel` and passes it to
+outputs: the worker subclasses :class:`feseg.models.column.ChuteModel` and passes it to
 :func:`feseg.run.simulate` as ``model_class`` (``profiles`` is wrapped to evaluate the FE field
 at the Gauss points whenever a raw profile is written). That is the only hook into feseg;
 nothing in the solver changes.
@@ -152,7 +152,7 @@ def run_feseg(p: dict) -> dict:
     from dolfinx import fem, geometry
 
     import feseg.run as frun
-    from feseg.chute import ChuteModel
+    from feseg.models.column import ChuteModel
     from feseg.params import load_config
 
     import_s = time.perf_counter() - t_imp

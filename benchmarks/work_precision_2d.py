@@ -11,7 +11,7 @@ Three observables, each against the finest run (``ref``):
 * ``ycom_light@450``, ``ycom_heavy@450``: the centres of mass at t = 450 (d; the 72 x 60
   reference run stops at t = 464, when f leaves [0, 1] by 5e-3 under the lid);
 * ``t_cross``: the time at which y_com,light - y_com,heavy goes from negative to non-negative
-  (linear interpolation, :func:`feseg.timeseries.crossing`; inf if never: the rows written
+  (linear interpolation, :func:`feseg.io.timeseries.crossing`; inf if never: the rows written
   before that function was used here say nan).
 
 Cost is the feseg-reported solve time (``run_summary.json``: ``solve_s``) and, apart, the set-up
@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import STUDY_CONTROLLER
-from feseg.timeseries import crossing
+from feseg.io.timeseries import crossing
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "demos/configs/section_binary_r2_25deg_light_near_base.toml"

@@ -12,7 +12,7 @@ Not a demo itself. Each demo imports it (``demos/`` is on ``sys.path`` when a de
   diagnostics as arrays, the warnings raised, wall times and the derived numbers
   (:meth:`Case.metrics`);
 * :func:`exact_steady_ycom`: centres of mass of the exact zero-flux steady state
-  (:func:`feseg.analytic.steady_segregation`, uniform phi = phi(I_theta));
+  (:func:`feseg.reference.analytic.steady_segregation`, uniform phi = phi(I_theta));
 * :func:`case_figure`: one compact paper-style figure per case (f(y, t) map, y_com(t), v_avg(t));
 * :class:`Checks`: named numerical checks, written to ``summary_<demo>.json`` before they are
   asserted, so that a failing demo still leaves its numbers behind.
@@ -34,9 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from feseg import analytic
-from feseg.params import Config, load_config
-from feseg.plotting import (
+from feseg.io.plotting import (
     T_LABEL,
     V_AVG_LABEL,
     Y_LABEL,
@@ -46,8 +44,10 @@ from feseg.plotting import (
     spacetime_map,
     velocity_peak,
 )
+from feseg.io.timeseries import crossing
+from feseg.params import Config, load_config
+from feseg.reference import analytic
 from feseg.run import UnstableStratificationWarning, simulate
-from feseg.timeseries import crossing
 
 DEMO_DIR = Path(__file__).resolve().parent
 CONFIGS = DEMO_DIR / "configs"
@@ -136,7 +136,7 @@ class Case:
 
     def profile(self, t: float, kind: str = "avg") -> dict[str, np.ndarray]:
         """The stored profile set at time ``t`` (``avg``: the 20-snapshot average)."""
-        from feseg.output import read_profiles
+        from feseg.io.output import read_profiles
 
         for tk, data in read_profiles(self.outdir / "profiles.h5", kind):
             if abs(tk - t) < 1e-6:
@@ -187,7 +187,7 @@ class Case:
 
     def crossing_time(self, a: str, b: str) -> float:
         """First time y_com(a) - y_com(b) goes from negative to non-negative, i.e. species a,
-        started below b, reaches it (:func:`feseg.timeseries.crossing`); inf if never."""
+        started below b, reaches it (:func:`feseg.io.timeseries.crossing`); inf if never."""
         return crossing(self.t, self.cols[f"ycom_{a}"], self.cols[f"ycom_{b}"])
 
     def metrics(self) -> dict:
@@ -309,7 +309,7 @@ def run_resolved(config: str, key: str, root: Path, t_end: float, checks: Checks
     columns (rank 0; None elsewhere) and the wall time (nan when reused)."""
     from mpi4py import MPI
 
-    from feseg.output import read_csv
+    from feseg.io.output import read_csv
     from feseg.run import SimulationError
 
     rank0 = MPI.COMM_WORLD.rank == 0
@@ -380,7 +380,7 @@ def case_figure(case: Case, path: Path, paper_marks: list[tuple] = (),
     or "v"; drawn as black diamonds. Steady values (t = T_STEADY) are drawn as short dotted
     lines at the right edge of the y_com panel and the exact steady state as crosses. The
     legends sit below their panels, where they cannot cover a curve. Labels, colour map and
-    map drawing are those of ``feseg plot`` (:mod:`feseg.plotting`).
+    map drawing are those of ``feseg plot`` (:mod:`feseg.io.plotting`).
     """
     plt = pyplot()
     maps = maps or [case.by_density()[0]]

@@ -40,7 +40,8 @@
 # solve per adaptive BDF2 step (see docs/numerics-1d.md).
 #
 # The zero-flux steady state has an exact (Boltzmann-type) solution once τ = g sinθ times the
-# mass above y; `feseg.analytic.steady_segregation` evaluates it. The demos compare with it.
+# mass above y; `feseg.reference.analytic.steady_segregation` evaluates it. The demos compare with
+# it.
 #
 # ## Set-up
 #
@@ -55,7 +56,7 @@ import shutil
 import casetools as ct
 import numpy as np
 
-from feseg import plotting
+from feseg.io import plotting
 
 root = ct.output_root("demo_binary")
 checks = ct.Checks("binary")

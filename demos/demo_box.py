@@ -12,7 +12,7 @@
 #
 # The paper's DEM box is periodic downslope (x) and cross-slope (z). Its light-near-base start
 # overturns in the y–z plane only, and the paper leaves the reason open. This demo runs the
-# binary case (ratio 2, 25°, 50/50) in feseg's 3D box (`feseg/box.py`): the cross-section's
+# binary case (ratio 2, 25°, 50/50) in feseg's 3D box (`feseg/models/box.py`): the cross-section's
 # model on hexahedra periodic in x and z, from an interface displaced by a seeded random sum
 # of oblique modes cos(k_x x + k_z z + phase). It splits the in-plane energy into the
 # downslope-invariant modes and the rest,
@@ -44,9 +44,9 @@ from mpi4py import MPI
 import casetools as ct
 import numpy as np
 
-from feseg.plotting import plot_run
-from feseg.timeseries import crossing
-from feseg.timeseries import e_folding_rate as rate
+from feseg.io.plotting import plot_run
+from feseg.io.timeseries import crossing
+from feseg.io.timeseries import e_folding_rate as rate
 
 comm = MPI.COMM_WORLD
 ct.parallel_safe(comm)

@@ -41,7 +41,8 @@ import math
 import casetools as ct
 import numpy as np
 
-from feseg import analytic, plotting
+from feseg.io import plotting
+from feseg.reference import analytic
 
 root = ct.output_root("demo_mass_change")
 checks = ct.Checks("mass_change")

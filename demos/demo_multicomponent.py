@@ -23,7 +23,7 @@
 #
 # feseg solves for f_1..f_{N−1} (f_N = 1 − Σ f_i) in one mixed space with v_x and the normal
 # stress. The zero-flux steady state is again exact: f_i = α_i e^{ρ_i ξ}/Σ_j α_j e^{ρ_j ξ}
-# with a stretched depth coordinate ξ(y) (see `feseg.analytic.steady_segregation`).
+# with a stretched depth coordinate ξ(y) (see `feseg.reference.analytic.steady_segregation`).
 #
 # Cases (θ = 25°, equal compositions, well mixed, from rest): ternary 3:2:1 and quaternary
 # 4:3:2:1. The paper shows profiles at t = 2 … 4000 (figure 7) and y_com(t) (figure 8).
@@ -36,8 +36,8 @@ import math
 import casetools as ct
 import numpy as np
 
-from feseg import plotting
-from feseg.output import read_profiles
+from feseg.io import plotting
+from feseg.io.output import read_profiles
 
 root = ct.output_root("demo_multicomponent")
 checks = ct.Checks("multicomponent")

@@ -34,7 +34,7 @@
 # ## Linear theory
 #
 # A mode ∝ cos(kz) e^{σt} of the column state at time t grows at the rate σ(k; t) that
-# `feseg.linear_stability` computes from the same weak form. In a box of width W only
+# `feseg.analysis.linear_stability` computes from the same weak form. In a box of width W only
 # λ = W/n fit.
 #
 # ## Set-up
@@ -56,11 +56,11 @@ from mpi4py import MPI
 import casetools as ct
 import numpy as np
 
-from feseg.output import read_profiles
+from feseg.analysis.stability_scan import scan
+from feseg.io.output import read_profiles
+from feseg.io.plotting import plot_run, species_colour
+from feseg.io.timeseries import crossing, first_reaching
 from feseg.params import load_config
-from feseg.plotting import plot_run, species_colour
-from feseg.stability_scan import scan
-from feseg.timeseries import crossing, first_reaching
 
 comm = MPI.COMM_WORLD
 ct.parallel_safe(comm)
@@ -99,7 +99,7 @@ base_times = [100.0, 200.0, 300.0] if ct.FAST else [50.0, 100.0, 150.0, 200.0, 2
 lams = np.geomspace(5.0, 100.0, 9 if ct.FAST else 25)
 I200 = base_times.index(200.0)
 if ROOT0:
-    from feseg.stability_scan import write as write_scan
+    from feseg.analysis.stability_scan import write as write_scan
 
     disp = scan(cfg_1d, base_times, np.unique(np.r_[lams, 10.0, 20.0]), progress=True)
     write_scan(disp, root / "stability")
@@ -223,7 +223,7 @@ if ROOT0:
 # 0.01 to 1 d crosses inside the DEM window (docs/instability-2d.md §8). With
 # `fluctuations.enabled = true` and no perturbation, the grains' own noise, a stochastic
 # species flux consistent with D = b γ̇ d² for a section that stands for a 20 d long box,
-# seeds the overturn (feseg/fluctuations.py, docs/instability-2d.md §9). One member here, on
+# seeds the overturn (feseg/physics/fluctuations.py, docs/instability-2d.md §9). One member here, on
 # 1 d cells (the ensemble of 8: `benchmarks.onset_fluctuations`, 402 ± 45). The model's
 # predictions are asserted (conservation, bounds, growth from the noise alone); the DEM's
 # y_com "come close" at t ≈ 350 is a printed comparison.

@@ -179,7 +179,7 @@ def _plot(outdir: Path) -> int:
     if not (outdir / "diagnostics.csv").exists():
         raise ConfigError("outdir", f"{outdir} holds no diagnostics.csv (is it a feseg run "
                           "folder? `feseg run CONFIG --out DIR` makes one)")
-    from feseg.plotting import plot_run
+    from feseg.io.plotting import plot_run
 
     for p in plot_run(outdir):
         print(f"feseg: wrote {p}")
@@ -193,7 +193,7 @@ def _stability(args: argparse.Namespace) -> int:
         return 0
     import numpy as np
 
-    from feseg.stability_scan import parse_kx, parse_wavelengths, scan, write
+    from feseg.analysis.stability_scan import parse_kx, parse_wavelengths, scan, write
 
     cfg = load_config(args.config, args.overrides)
     logging.getLogger().setLevel(logging.WARNING)  # the base runs' rejected steps
@@ -224,7 +224,7 @@ def _profile(args: argparse.Namespace) -> int:
     """Write the profile of ``args.outdir`` at ``args.time`` as a CSV (rank 0)."""
     if MPI.COMM_WORLD.rank != 0:
         return 0
-    from feseg.output import export_profile
+    from feseg.io.output import export_profile
 
     path = export_profile(args.outdir, args.time, args.csv, "avg" if args.average else "raw")
     print(f"feseg: wrote {path} (use it as mixture.initial, with numerics.t_start = "

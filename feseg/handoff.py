@@ -9,7 +9,7 @@ true`` in a cross-section config runs the section until, at a check (every
 * the overturning is over: the in-plane kinetic energy ke_plane has fallen below
   ``ke_fraction`` times its peak so far;
 * the width-averaged state is stably stratified: its density inversion
-  (:func:`feseg.recorder.density_inversion`, relative to the species contrast) is at most
+  (:func:`feseg.stepping.recorder.density_inversion`, relative to the species contrast) is at most
   ``inversion_max``;
 * the state is nearly uniform across the slope: every species' mode-1 and mode-2 amplitudes
   (``amp_<name>_<n>``) are at most ``amplitude_max``, so the width average loses little.
@@ -37,7 +37,7 @@ from mpi4py import MPI
 import numpy as np
 
 from feseg.params import Config, load_config
-from feseg.recorder import density_inversion
+from feseg.stepping.recorder import density_inversion
 
 COMMON = ("t", "h", "v_avg", "v_surface", "phi_avg")
 
@@ -110,7 +110,7 @@ class _Watch:
 def write_profile_csv(prof: dict, names: list[str], path: Path) -> tuple[Path, Path]:
     """``path``: y, f_<name>... (clipped to [0, 1], each row rescaled to sum 1), and beside it
     ``*_velocity.csv``: y, v_x, the width-averaged downslope velocity."""
-    from feseg.output import write_profile_csv as write_f
+    from feseg.io.output import write_profile_csv as write_f
 
     write_f(prof, names, path)
     vpath = path.with_name(path.stem + "_velocity.csv")
@@ -131,7 +131,7 @@ def simulate_hybrid(cfg: Config, outdir: str | Path, *, comm: MPI.Comm = MPI.COM
                     progress: bool = True, prefix: str = "feseg_hybrid_") -> HybridResult:
     """Run the section, switch to the column when :func:`criterion` holds (see the module
     docstring); write both parts and the merged hybrid.csv."""
-    from feseg.cross_section import CrossSectionModel
+    from feseg.models.section import CrossSectionModel
     from feseg.parallel import on_root
     from feseg.run import simulate
 
@@ -164,7 +164,7 @@ def simulate_hybrid(cfg: Config, outdir: str | Path, *, comm: MPI.Comm = MPI.COM
 
 def _write_record(outdir: Path, t_s: float | None, reason: str, cfg: Config) -> None:
     """handoff.json and hybrid.csv (rank 0)."""
-    from feseg.output import read_csv
+    from feseg.io.output import read_csv
 
     (outdir / "handoff.json").write_text(json.dumps(
         {"t_switch": t_s, "reason": reason, "criterion": cfg.sections["handoff"]}, indent=1))

@@ -100,7 +100,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "checkpoint_wall_s": 30.0,
         "progress_every_s": 2.0,
     },
-    # the stochastic species flux of the grains (feseg.fluctuations): cross-section and box
+    # the stochastic species flux of the grains (feseg.physics.fluctuations): cross-section and box
     "fluctuations": {
         "enabled": False,
         "length_x": 20.0,
@@ -137,7 +137,7 @@ _CHOICES = {
     "numerics.layer_height": ("dilatant", "fixed"),
     "numerics.stabilisation": ("auto", "none", "supg", "entropy-viscosity",
                                "interface-sharpening"),
-    # feseg.linear_solvers takes its SOLVERS from here (params imports no PETSc)
+    # feseg.fem.linear_solvers takes its SOLVERS from here (params imports no PETSc)
     "numerics.linear_solver": ("auto", "mumps", "superlu_dist", "petsc", "schur-lu",
                                "schur-gamg"),
     "fluctuations.species_error": ("x-mean", "full"),
@@ -286,7 +286,7 @@ SECTION_PRESSURE_MIN = 0.5
 def warn_low_pressure_floor(cfg: Config) -> None:
     """Warn when a granular light-near-base cross-section keeps a lid floor p_min < 0.5: the
     lid carries tension in its overturn, and with a small floor the Newton solves fail there
-    (called by :class:`feseg.mixture_flow.GranularMixture`)."""
+    (called by :class:`feseg.physics.mixture.GranularMixture`)."""
     pm = cfg["rheology.pressure_min"]
     if (cfg["domain.kind"] in ("cross-section", "box") and pm < SECTION_PRESSURE_MIN
             and cfg["mixture.initial"] == "light-near-base"):
@@ -547,7 +547,7 @@ def noise_interval_level(tau: float) -> int | None:
 
 
 def _validate_fluctuations(merged: dict) -> None:
-    """fluctuations.*: the grains' stochastic species flux (:mod:`feseg.fluctuations`)."""
+    """fluctuations.*: the grains' stochastic species flux (:mod:`feseg.physics.fluctuations`)."""
     fl = merged["fluctuations"]
     if not isinstance(fl["enabled"], bool):
         raise ConfigError("fluctuations.enabled", "must be true or false")

@@ -1,14 +1,14 @@
 """Running a model in time: initial state, the adaptive step loop, outputs, checkpoints, resume.
 
 :func:`simulate` builds the model, sets its initial state (or reads a checkpoint), and drives
-it with the shared :class:`feseg.stepper.Stepper` from ``numerics.t_start`` to ``t_end``:
+it with the shared :class:`feseg.stepping.stepper.Stepper` from ``numerics.t_start`` to ``t_end``:
 
 * every rejection (SNES failure, f out of bounds, error estimate > 1, height not converged) is
   logged with its reason, t and dt; after ``numerics.max_rejections`` consecutive rejections,
   or dt below ``numerics.dt_min``, the run stops with :class:`SimulationError`, and everything
   written so far stays on disk;
 * outputs fall at exact times, on the integrator's interpolating polynomial
-  (:mod:`feseg.recorder`);
+  (:mod:`feseg.stepping.recorder`);
 * a checkpoint is written every ``output.checkpoint_every`` (one that falls less than
   ``output.checkpoint_wall_s`` wall seconds after the last is kept in memory and written only
   if no later one replaces it before the run fails: a run of a few seconds writes one, not a
@@ -35,13 +35,14 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import feseg
-from feseg import checkpoint
-from feseg.chute import ChuteModel, reason_name
-from feseg.initial import InventoryWarning
+from feseg.fem.newton import reason_name
+from feseg.models.column import ChuteModel
+from feseg.models.initial import InventoryWarning
 from feseg.parallel import OutputError, SimulationError, on_root
 from feseg.params import Config, ConfigError
-from feseg.recorder import Recorder, RunStats, UnstableStratificationWarning
-from feseg.stepper import Attempt, History, State, Stepper
+from feseg.stepping import checkpoint
+from feseg.stepping.recorder import Recorder, RunStats, UnstableStratificationWarning
+from feseg.stepping.stepper import Attempt, History, State, Stepper
 
 log = logging.getLogger("feseg")
 
@@ -70,11 +71,11 @@ def model_for(cfg: Config) -> type:
     """The model class of ``domain.kind``: the 1D column, the 2D (y-z) cross-section or the 3D
     box."""
     if cfg["domain.kind"] == "box":
-        from feseg.box import BoxModel
+        from feseg.models.box import BoxModel
 
         return BoxModel
     if cfg["domain.kind"] == "cross-section":
-        from feseg.cross_section import CrossSectionModel
+        from feseg.models.section import CrossSectionModel
 
         return CrossSectionModel
     return ChuteModel
@@ -180,7 +181,7 @@ def simulate(
     to ``outdir`` (if given).
 
     ``stop_after_steps`` ends the run early (used by the tests to emulate a killed run);
-    ``model_class`` replaces :class:`~feseg.chute.ChuteModel` (instrumented subclasses);
+    ``model_class`` replaces :class:`~feseg.models.column.ChuteModel` (instrumented subclasses);
     ``on_attempt(t_n, dt, attempt)`` is called after every step attempt.
     """
     nu = cfg.sections["numerics"]
@@ -301,8 +302,8 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
 
 
 def _impulse(noise, model, hist: History, t: float) -> None:
-    """At an impulse time, add the grains' noise increment (:mod:`feseg.fluctuations`) to every
-    stored state, so the BDF history and the output polynomial go on from the kicked state
+    """At an impulse time, add the grains' noise increment (:mod:`feseg.physics.fluctuations`) to
+    every stored state, so the BDF history and the output polynomial go on from the kicked state
     (new State objects: a checkpoint kept in memory holds the old ones)."""
     j = noise.due(t)
     if j is None:

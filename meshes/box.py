@@ -1,9 +1,9 @@
 """gmsh builder of the 3D periodic box of the chute.
 
 Hexahedra on [0, L] x [0, h] x [0, W] with coordinates (x, y, z) (x downslope, y normal to the
-base, z cross-slope), the layout of :func:`feseg.box.box_mesh`: nx x ny x nz cells, structured
-(transfinite + recombine), graded toward the free surface y = h with the map of
-:func:`feseg.chute.interval_mesh`
+base, z cross-slope), the layout of :func:`feseg.models.box.box_mesh`: nx x ny x nz cells,
+structured (transfinite + recombine), graded toward the free surface y = h with the map of
+:func:`feseg.models.column.interval_mesh`
 
     y = h [(1 - g) xi + g (1 - (1 - xi)^2)] = h [xi + g xi (1 - xi)],   xi in [0, 1] uniform
 
@@ -32,7 +32,7 @@ import numpy as np
 
 def _sibling(name: str):
     """The builder script ``meshes/<name>.py`` next to this one, loaded by its path (this file
-    runs as a script and is loaded by path by :func:`feseg.gmsh_mesh.builders`)."""
+    runs as a script and is loaded by path by :func:`feseg.fem.gmsh_mesh.builders`)."""
     spec = importlib.util.spec_from_file_location(f"_feseg_meshes_{name}",
                                                   Path(__file__).with_name(f"{name}.py"))
     module = importlib.util.module_from_spec(spec)

@@ -1,8 +1,8 @@
 """gmsh builders of the 2D (y-z) cross-section of the chute, periodic or between side walls.
 
 Quadrilaterals on [0, h] x [0, W] with coordinates (x[0] = y, x[1] = z), the layout of
-:func:`feseg.cross_section.section_mesh`: ny x nz cells, structured (transfinite + recombine),
-graded toward the free surface y = h with the map of :func:`feseg.chute.interval_mesh`
+:func:`feseg.models.section.section_mesh`: ny x nz cells, structured (transfinite + recombine),
+graded toward the free surface y = h with the map of :func:`feseg.models.column.interval_mesh`
 
     y = h [(1 - g) xi + g (1 - (1 - xi)^2)] = h [xi + g xi (1 - xi)],   xi in [0, 1] uniform,
 

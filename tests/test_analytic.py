@@ -1,6 +1,7 @@
-"""Tests of feseg.analytic against published and independently derived numbers: steady chute
-flow and start-up of the paper's model (Kumawat, Sahu & Tripathi, arXiv:2407.13412, §3), its exact
-steady segregation state, and Gray & Chugunov (2006, J. Fluid Mech. 569) (see feseg/analytic.py).
+"""Tests of feseg.reference.analytic against published and independently derived numbers: steady
+chute flow and start-up of the paper's model (Kumawat, Sahu & Tripathi, arXiv:2407.13412, §3), its
+exact steady segregation state, and Gray & Chugunov (2006, J. Fluid Mech. 569) (see
+feseg/reference/analytic.py).
 
 Tolerances follow the digits quoted: a number given with k decimals is checked to 0.51 * 10^-k.
 """
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from feseg import analytic
+from feseg.reference import analytic
 
 DEG = math.pi / 180.0
 MU_S, MU_M, I0 = math.tan(20.16 * DEG), math.tan(37.65 * DEG), 0.434  # seed paper, table 1
@@ -150,7 +151,7 @@ def test_plug_acceleration():
 # --------------------------------------------------------------------------------------------
 
 # (theta, R): kappa, f(0), y_cm,H/h for c = 2.5, 3.0, 3.7 (the exact zero-flux steady state of the
-# paper's species equation, derived independently of feseg.analytic.steady_segregation)
+# paper's species equation, derived independently of feseg.reference.analytic.steady_segregation)
 SEG_TABLE = {
     (25, 1.5): ((3.11, 2.59, 2.10), (0.900, 0.867, 0.826), (0.316, 0.330, 0.347)),
     (25, 2.0): ((6.23, 5.19, 4.21), (0.975, 0.957, 0.930), (0.277, 0.287, 0.300)),

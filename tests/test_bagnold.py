@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from helpers import run
 
-from feseg import analytic
 from feseg.params import DEFAULTS
+from feseg.reference import analytic
 
 
 def _steady(mono, cells, degree, theta_deg=25.0):

@@ -1,4 +1,4 @@
-"""The 3D periodic box (:mod:`feseg.box`): the x- and z-invariant box is the 1D column, the
+"""The 3D periodic box (:mod:`feseg.models.box`): the x- and z-invariant box is the 1D column, the
 x-invariant box is the cross-section, species are conserved, the k_x energy split is exact, and
 2 ranks give the serial result.
 
@@ -232,8 +232,8 @@ def test_outputs_of_a_box_run(outdir):
     plot's two snapshot figures (on every rank count)."""
     import h5py
 
-    from feseg.output import read_csv
-    from feseg.plotting import plot_run
+    from feseg.io.output import read_csv
+    from feseg.io.plotting import plot_run
 
     cfg = _case("box", numerics__cells=4, numerics__cells_z=3, numerics__cells_x=5,
                 numerics__t_end=2.0, output__every=1.0, output__profile_times=[2.0],
@@ -285,7 +285,7 @@ def test_random_oblique_interface_is_periodic_seeded_and_bounded():
     """eta(x, z) of the box's random start: periodic in x and z, the same for the same seed
     (and different for another), max |eta| = A on a fine grid (to 1 %), and with downslope
     (k_x != 0) as well as cross-slope content."""
-    from feseg.initial import interface_displacement_xz
+    from feseg.models.initial import interface_displacement_xz
 
     base = _case("box", mixture__perturbation={"amplitude": 0.5, "mode": 0, "seed": 7})
     cfg = load_config(base)
@@ -312,7 +312,7 @@ def test_min_wavelength_drops_the_short_modes_of_the_same_draw(kind):
     transform of eta on a 40-point periodic grid (exact for these trigonometric sums) has no
     mode shorter than 4 d (m or |n| > 2) left, and every mode kept equals the full draw's
     (the same amplitudes and phases, the same scale); below 2 d the key is refused."""
-    from feseg.initial import interface_displacement, interface_displacement_xz
+    from feseg.models.initial import interface_displacement, interface_displacement_xz
 
     def eta(lam: float) -> np.ndarray:
         cfg = load_config(_case(kind, mixture__perturbation={"amplitude": 0.5, "mode": 0,
@@ -346,7 +346,7 @@ def test_min_wavelength_with_side_walls_keeps_the_long_wall_modes():
     kept) with the full draw's coefficients (the cosine transform on the 41-point grid with
     halved end weights, exact for these sums) and drops m = 5; 20 d is allowed (the longest
     wall mode), 21 d is refused."""
-    from feseg.initial import interface_displacement
+    from feseg.models.initial import interface_displacement
 
     def cfg(lam: float) -> dict:
         return _case("cross-section", domain__sides="free-slip",

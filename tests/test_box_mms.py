@@ -1,10 +1,10 @@
-"""Manufactured-solution convergence of the 3D box (:mod:`feseg.box`): the steady momentum and
-continuity equations with the full mu(I) rheology, doubly periodic (x and z), a no-slip base
+"""Manufactured-solution convergence of the 3D box (:mod:`feseg.models.box`): the steady momentum
+and continuity equations with the full mu(I) rheology, doubly periodic (x and z), a no-slip base
 and the free-slip lid with its pressure multiplier, as tests/test_cross_section_mms.py does for
 the section, now with a flow that varies along x.
 
 The source is minus the model's own residual at the exact fields (the closures from
-``model.closures_of``, the forms from :mod:`feseg.forms`), so no second copy of the physics
+``model.closures_of``, the forms from :mod:`feseg.physics.forms`), so no second copy of the physics
 exists; the lid traction of the exact solution is already contained in that weak residual
 (tests/test_cross_section_mms.py). Q2 velocity: L2 rate 3; Q1 pressure: rate 2.
 """
@@ -17,11 +17,11 @@ import ufl
 from dolfinx import fem
 from helpers import interpolate_sub
 
-from feseg import kinematics
-from feseg.box import MESH_AXES, BoxModel
-from feseg.cross_section import VELOCITY_AXES
-from feseg.forms import continuity_residual, convective_acceleration, momentum_residual
+from feseg.models.box import MESH_AXES, BoxModel
+from feseg.models.section import VELOCITY_AXES
 from feseg.params import load_config
+from feseg.physics import kinematics
+from feseg.physics.forms import continuity_residual, convective_acceleration, momentum_residual
 
 H = L = W = 1.0  # layer height and the two periods (in d)
 U, A, B = 0.5, 0.1, 0.03  # shear, cross-slope roll and downslope roll velocity scales

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from helpers import column, run
 
-from feseg import analytic
 from feseg.params import DEFAULTS
+from feseg.reference import analytic
 
 
 @pytest.fixture(scope="module")

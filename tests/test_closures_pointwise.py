@@ -1,5 +1,5 @@
 """Pointwise check of the granular closures of the cross-section and of the box
-(``CrossSectionModel.closures_of``, :class:`feseg.mixture_flow.GranularMixture`) against an
+(``CrossSectionModel.closures_of``, :class:`feseg.physics.mixture.GranularMixture`) against an
 independent NumPy evaluation of the DOCUMENTED model (docs/model-2d.md, docs/numerics-1d.md and
 the paper's equations, Kumawat, Sahu & Tripathi, arXiv:2407.13412), written without feseg's
 rheology functions.
@@ -22,8 +22,8 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from feseg.box import BoxModel
-from feseg.cross_section import CrossSectionModel
+from feseg.models.box import BoxModel
+from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
 
 H = WIDTH = LENGTH = 2.0

@@ -132,8 +132,8 @@ def test_outputs_of_a_cross_section_run(outdir):
     the profile times, XDMF, and feseg plot's snapshot figure (on every rank count)."""
     import h5py
 
-    from feseg.output import read_csv
-    from feseg.plotting import plot_run
+    from feseg.io.output import read_csv
+    from feseg.io.plotting import plot_run
 
     cfg = _case(numerics__cells=6, numerics__cells_z=4, numerics__t_end=10.0,
                 output__profile_times=[10.0], output__xdmf_every=5.0)

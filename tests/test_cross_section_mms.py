@@ -1,11 +1,11 @@
 """Manufactured-solution convergence of the cross-section's momentum and continuity equations
-(:mod:`feseg.cross_section`) with the full mu(I) rheology (JFP friction, dilatancy phi(I), the
+(:mod:`feseg.models.section`) with the full mu(I) rheology (JFP friction, dilatancy phi(I), the
 variable anisotropy beta(I) e_y e_y, p_eff = smooth max(p, p_min)), the convective term and
 gravity, periodic in z, with the lid-pressure multiplier.
 
 The source is minus the model's OWN residual evaluated at the exact fields: the closures come
-from ``model.closures_of`` and the weak forms from :mod:`feseg.forms`, so no second copy of the
-physics exists. Because that residual is the weak form (sigma : grad w, no boundary integral),
+from ``model.closures_of`` and the weak forms from :mod:`feseg.physics.forms`, so no second copy of
+the physics exists. Because that residual is the weak form (sigma : grad w, no boundary integral),
 ``-R(u_e; w)`` already contains the lid traction of the exact solution: with w = 0 on the base,
 w_y = 0 on the lid and w periodic in z,
 
@@ -31,10 +31,10 @@ import ufl
 from dolfinx import fem
 from helpers import interpolate_sub
 
-from feseg import kinematics
-from feseg.cross_section import MESH_AXES, VELOCITY_AXES, CrossSectionModel
-from feseg.forms import continuity_residual, convective_acceleration, momentum_residual
+from feseg.models.section import MESH_AXES, VELOCITY_AXES, CrossSectionModel
 from feseg.params import load_config
+from feseg.physics import kinematics
+from feseg.physics.forms import continuity_residual, convective_acceleration, momentum_residual
 
 H, WIDTH = 1.0, 1.0  # layer height and period (in d)
 U = 0.5  # shear-velocity scale: du_x/dy in [0.22, 0.6]

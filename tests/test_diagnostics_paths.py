@@ -1,4 +1,5 @@
-"""The one-assembly diagnostics of :class:`feseg.chute.ChuteModel` equal the per-quantity ones.
+"""The one-assembly diagnostics of :class:`feseg.models.column.ChuteModel` equal the per-quantity
+ones.
 
 ``scalars`` assembles every functional as one vector form, ``profiles``/``xdmf_fields`` evaluate
 every profile field with one Expression: the numbers must be the same, bit for bit, as one
@@ -163,8 +164,8 @@ def test_reduction_is_the_running_sum():
 def test_interpolating_polynomial_is_the_plain_sum():
     """History.polynomial (in place, Python-float weights) gives the bits of
     sum(l_j u_j) with timestepping.lagrange_weights, for the states and h (also -0.0)."""
-    from feseg.stepper import History, State
-    from feseg.timestepping import lagrange_weights
+    from feseg.stepping.stepper import History, State
+    from feseg.stepping.timestepping import lagrange_weights
 
     rng = np.random.default_rng(5)
     for _ in range(300):

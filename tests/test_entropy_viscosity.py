@@ -1,4 +1,4 @@
-"""The entropy viscosity of the species transport (feseg/entropy_viscosity.py) on a small
+"""The entropy viscosity of the species transport (feseg/physics/entropy_viscosity.py) on a small
 cross-section: zero without history and for a uniform composition at rest in time, capped by
 the first-order viscosity c_max h |a| everywhere, and concentrated at a front."""
 
@@ -11,9 +11,9 @@ import pytest
 import ufl
 from dolfinx import fem
 
-from feseg.cross_section import CrossSectionModel
-from feseg.entropy_viscosity import C_MAX_Q1
+from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
+from feseg.physics.entropy_viscosity import C_MAX_Q1
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +56,7 @@ def test_viscosity_is_capped_and_sits_at_the_front(model):
     """A sharp moving front (the interface shifted by 1 d in one unit of time): nu <= c_max h
     |a| in every cell, reaches half the cap or more, and is 10x larger on the front than
     below it."""
-    from feseg import initial
+    from feseg.models import initial
 
     cfg, h = model.cfg, model.h
     x_n = model.w.x.array.copy()

@@ -1,4 +1,4 @@
-"""Fluctuation-dissipation of the grains' noise (feseg/fluctuations.py) in a periodic
+"""Fluctuation-dissipation of the grains' noise (feseg/physics/fluctuations.py) in a periodic
 cross-section without flow: the covariance of one impulse is the discrete counterpart of the
 continuum forcing, the noisy diffusion keeps the binomial count seen through the FE mass matrix,
 and the correlation length is the Helmholtz filter. The set-up and the long run are
@@ -25,10 +25,10 @@ from benchmarks.fluctuation_dissipation import (
     periodic_mass,
     second_moments,
 )
-from feseg.cross_section import CrossSectionModel
-from feseg.fluctuations import GRAIN_VOLUME
-from feseg.mixture_flow import NewtonianMixture
+from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
+from feseg.physics.fluctuations import GRAIN_VOLUME
+from feseg.physics.mixture import NewtonianMixture
 from feseg.run import simulate
 
 

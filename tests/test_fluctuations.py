@@ -1,4 +1,4 @@
-"""The grains' stochastic species flux (feseg/fluctuations.py): the hash's and the Brownian
+"""The grains' stochastic species flux (feseg/physics/fluctuations.py): the hash's and the Brownian
 refinement's statistics, zero mean, conservation and bounds, reproducibility (two ranks = one
 rank, resume = uninterrupted) and the keys. Fluctuation-dissipation:
 tests/test_fluctuation_dissipation.py."""
@@ -13,9 +13,14 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 
-from feseg.cross_section import CrossSectionModel
-from feseg.fluctuations import Fluctuations, brownian_increment, gaussian_hash, interval_level
+from feseg.models.section import CrossSectionModel
 from feseg.params import ConfigError, load_config
+from feseg.physics.fluctuations import (
+    Fluctuations,
+    brownian_increment,
+    gaussian_hash,
+    interval_level,
+)
 from feseg.run import simulate
 
 

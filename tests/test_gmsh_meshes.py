@@ -1,4 +1,4 @@
-"""The gmsh meshes (:mod:`feseg.gmsh_mesh`, ``meshes/section.py``, ``meshes/box.py``): the same
+"""The gmsh meshes (:mod:`feseg.fem.gmsh_mesh`, ``meshes/section.py``, ``meshes/box.py``): the same
 nodes and cells as the built-in section and box meshes, physical groups on exactly the boundary
 facets, periodic-conforming (a master for every slave of a Q2 space), the cross-section model
 gives the built-in mesh's result on them, the walled flume is graded symmetrically toward both
@@ -13,11 +13,11 @@ import pytest
 from dolfinx import fem, mesh
 from scipy.spatial import cKDTree
 
-from feseg import gmsh_mesh
-from feseg.box import box_mesh
-from feseg.cross_section import CrossSectionModel, section_mesh
+from feseg.fem import gmsh_mesh
+from feseg.fem.periodic import PeriodicMap
+from feseg.models.box import box_mesh
+from feseg.models.section import CrossSectionModel, section_mesh
 from feseg.params import load_config
-from feseg.periodic import PeriodicMap
 from feseg.run import simulate
 
 comm = MPI.COMM_WORLD
@@ -173,7 +173,7 @@ def test_cross_section_model_on_the_gmsh_mesh():
 
 
 def test_box_model_on_the_gmsh_mesh():
-    """The box (:class:`feseg.box.BoxModel`) on ``meshes/box.py``'s mesh, selected by
+    """The box (:class:`feseg.models.box.BoxModel`) on ``meshes/box.py``'s mesh, selected by
     ``numerics.mesh = "gmsh"``: a light-near-base start with a random oblique interface (2 x 4 x
     3 hexahedra, surface grading 0.5, quadrature 4 as in tests/test_box.py, t = 0..1) gives the
     built-in mesh's steps, and h, v_avg, y_com,L, ke_plane and the k_x split to 1e-8 relative
@@ -250,7 +250,7 @@ def test_scripts_write_msh_files_that_dolfinx_reads(tmp_path):
 
 
 def test_gmsh_session_is_left_as_found():
-    """feseg.gmsh_mesh finalises a gmsh it initialised; in a session the caller opened it
+    """feseg.fem.gmsh_mesh finalises a gmsh it initialised; in a session the caller opened it
     removes only its own model and restores the current model and the terminal option."""
     import gmsh
 

@@ -4,8 +4,8 @@ benchmarks/results/growth_vs_theory.md).
 
 The binary light-near-base column of the demo config (ratio 2, 25°, 50/50, h_min = 24,
 p_min = 0.5) is run on 12 cells to t0 = 100; the rightmost eigenpair of the frozen-time problem
-at lambda = 10 d (:class:`feseg.linear_stability.FourierStability`) gives sigma and the mode.
-The cross-section (W = 10 d, periodic, 12 x 5 Q2 cells, Galerkin transport, fixed h) starts at
+at lambda = 10 d (:class:`feseg.analysis.linear_stability.FourierStability`) gives sigma and the
+mode. The cross-section (W = 10 d, periodic, 12 x 5 Q2 cells, Galerkin transport, fixed h) starts at
 t0 from the column state plus that mode (max |df| = 5e-5), with the body force -R(w0) that
 keeps the z-invariant base steady: the same frozen base as the theory. The amplitude of z-mode
 1 of the depth-averaged f_light must then grow at sigma.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from feseg.handoff import simulate_hybrid
-from feseg.output import read_csv
+from feseg.io.output import read_csv
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
 
@@ -99,7 +99,7 @@ def test_width_average_of_the_hand_off_is_the_same_on_two_ranks():
     cells' contributions summed onto the owned nodes: without that reverse scatter the weights
     of the nodes on the partition boundary were short (here the weights sum to less than the
     area; the averages themselves stay right when the partition cuts along a level)."""
-    from feseg.cross_section import CrossSectionModel
+    from feseg.models.section import CrossSectionModel
 
     cfg = load_config(_case())
     world = MPI.COMM_WORLD

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from helpers import run
 
-from feseg import initial
+from feseg.models import initial
 from feseg.params import load_config
 from feseg.run import UnstableStratificationWarning
 

@@ -1,7 +1,8 @@
-"""The conservative interface sharpening of the species transport (feseg/interface_sharpening.py):
-the sigmoid of width eps is its equilibrium (the discrete flux vanishes at second order in the
-mesh), a wider interface is compressed and a narrower one widened, its speed is the lagged
-largest species speed, it keeps the inventory, and its keys are checked."""
+"""The conservative interface sharpening of the species transport
+(feseg/physics/interface_sharpening.py): the sigmoid of width eps is its equilibrium (the discrete
+flux vanishes at second order in the mesh), a wider interface is compressed and a narrower one
+widened, its speed is the lagged largest species speed, it keeps the inventory, and its keys are
+checked."""
 
 from __future__ import annotations
 
@@ -15,9 +16,9 @@ import pytest
 import ufl
 from dolfinx import fem
 
-from feseg.cross_section import CrossSectionModel
-from feseg.mixture_flow import NewtonianMixture
+from feseg.models.section import CrossSectionModel
 from feseg.params import ConfigError, load_config
+from feseg.physics.mixture import NewtonianMixture
 from feseg.run import simulate
 
 EPS = 0.05

@@ -1,4 +1,4 @@
-"""feseg.kinematics: the 3x3 velocity gradient on meshes spanning some of (x, y, z).
+"""feseg.physics.kinematics: the 3x3 velocity gradient on meshes spanning some of (x, y, z).
 
 Exact polynomial velocities (representable in P2) on
 
@@ -25,7 +25,13 @@ import pytest
 import ufl
 from dolfinx import fem, mesh
 
-from feseg.kinematics import embed, in_mesh_plane, shear_rate, strain_rate, velocity_gradient
+from feseg.physics.kinematics import (
+    embed,
+    in_mesh_plane,
+    shear_rate,
+    strain_rate,
+    velocity_gradient,
+)
 
 pytestmark = pytest.mark.mpi  # cheap: every test here also runs in the parallel pass
 

@@ -7,7 +7,7 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 
-from feseg.chute import ChuteModel
+from feseg.models.column import ChuteModel
 from feseg.params import load_config
 from feseg.run import simulate
 

@@ -1,5 +1,5 @@
-"""Linear stability of z-invariant states (:mod:`feseg.linear_stability`) against exact growth
-rates, a dense eigen-solve, and the granular light- and heavy-near-base columns.
+"""Linear stability of z-invariant states (:mod:`feseg.analysis.linear_stability`) against exact
+growth rates, a dense eigen-solve, and the granular light- and heavy-near-base columns.
 
 Exact cases (Newtonian mixtures through the same closures and weak form):
 
@@ -8,8 +8,8 @@ Exact cases (Newtonian mixtures through the same closures and weak form):
   viscosities) and 0.047055 (1b, eta_bottom / eta_top = 0.1), in units Delta rho g h / eta_top.
 * Chandrasekhar (1961, ch. X): inertial viscous RT between no-slip walls a distance 1 apart,
   rho = 1 below 3, g = 1, equal mu; the root of the dispersion relation,
-  :func:`feseg.rt_theory.chandrasekhar_growth_rate`, at mu = 0.01, k = pi is n = 1.024601 and
-  at mu = 0.1, k = 2 pi n = 0.603311. The function itself is checked against its inviscid
+  :func:`feseg.reference.rt_theory.chandrasekhar_growth_rate`, at mu = 0.01, k = pi is n = 1.024601
+  and at mu = 0.1, k = 2 pi n = 0.603311. The function itself is checked against its inviscid
   (mu -> 0) and Stokes (mu -> infinity, Ramberg) limits and against the plain 8 x 8
   determinant of the interface and wall conditions.
 """
@@ -24,11 +24,11 @@ import numpy as np
 import pytest
 from dolfinx import mesh
 
-from feseg.linear_stability import FourierStability
-from feseg.mixture_flow import NewtonianMixture
+from feseg.analysis.linear_stability import FourierStability
+from feseg.analysis.stability_scan import refine_maximum, scan
 from feseg.params import load_config
-from feseg.rt_theory import chandrasekhar_growth_rate, ramberg_growth_rate
-from feseg.stability_scan import refine_maximum, scan
+from feseg.physics.mixture import NewtonianMixture
+from feseg.reference.rt_theory import chandrasekhar_growth_rate, ramberg_growth_rate
 
 RHO = 6.0 / math.pi  # feseg's density of a species of mass ratio 1 (d = 1)
 
@@ -214,7 +214,7 @@ def test_stability_cli_writes_the_dispersion_files(tmp_path):
     """`feseg stability CONFIG --times ...` writes dispersion.csv, most_unstable.csv and the
     PNG, and its numbers are those of :func:`scan`; bad input exits 2 naming the option."""
     from feseg.cli import main
-    from feseg.output import read_csv
+    from feseg.io.output import read_csv
 
     cfg = tmp_path / "lnb.toml"
     cfg.write_text('[mixture]\nnames = ["light", "heavy"]\ndensity_ratios = [1.0, 2.0]\n'

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from helpers import on_root, run
 
-from feseg.output import read_csv, read_profiles
+from feseg.io.output import read_csv, read_profiles
 
 comm_world = MPI.COMM_WORLD
 needs_ranks = pytest.mark.skipif(
@@ -122,7 +122,7 @@ def test_outputs_of_a_parallel_run(binary, outdir):
     """A run on COMM_WORLD: the rows on every rank, rank 0's diagnostics.csv and profiles.h5
     (profiles gathered from all ranks, depth-sorted), the collective XDMF, the checkpoint and
     the figures of ``feseg plot``."""
-    from feseg.plotting import plot_run
+    from feseg.io.plotting import plot_run
 
     comm = comm_world
     cells, k = 40, 2

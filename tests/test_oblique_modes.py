@@ -1,5 +1,5 @@
 """Oblique modes e^{i(k_x x + k_z z) + sigma t} of the frozen column states
-(:mod:`feseg.linear_stability`, ``oblique=True``; docs/oblique-modes.md).
+(:mod:`feseg.analysis.linear_stability`, ``oblique=True``; docs/oblique-modes.md).
 
 * k_x = 0: the oblique forms assemble the cross-slope matrices bit for bit, so sigma is the
   cross-slope sigma of tests/test_linear_stability.py exactly;
@@ -24,16 +24,16 @@ import pytest
 from dolfinx import mesh
 from helpers import on_root
 
-from feseg.linear_stability import FourierStability
-from feseg.mixture_flow import NewtonianMixture
-from feseg.params import load_config
-from feseg.stability_scan import (
+from feseg.analysis.linear_stability import FourierStability
+from feseg.analysis.stability_scan import (
     column_config,
     refine_maximum,
     rightmost,
     scan,
     set_base_from_column,
 )
+from feseg.params import load_config
+from feseg.physics.mixture import NewtonianMixture
 
 RHO = 6.0 / math.pi  # feseg's density of a species of mass ratio 1 (d = 1)
 LNB = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
@@ -176,7 +176,7 @@ def test_stability_cli_with_kx(tmp_path, lnb100):
     """`feseg stability --kx 0,0.3` adds the k_x rows (k_x the last column) with the numbers of
     the operators above; most_unstable.csv has one row per (t, k_x)."""
     from feseg.cli import main
-    from feseg.output import read_csv
+    from feseg.io.output import read_csv
 
     cfg = tmp_path / "lnb.toml"
     cfg.write_text(LNB_TOML)
@@ -218,7 +218,7 @@ def test_oblique_stability_cli_under_mpi(outdir):
 
     def check() -> None:
         """Rank 0's dispersion.csv against rank 1's scan."""
-        from feseg.output import read_csv
+        from feseg.io.output import read_csv
 
         disp = read_csv(outdir / "st" / "dispersion.csv")
         assert np.allclose(disp["sigma"], ref[0], rtol=1e-9, atol=0)

@@ -1,6 +1,6 @@
-"""Buffered outputs (feseg.recorder, feseg.output): the files a serial run writes from memory are
-those DOLFINx's writer and the row-by-row writers wrote, and whatever ends a run (an interrupt, a
-numerical failure) every row, profile and frame evaluated so far is on disk."""
+"""Buffered outputs (feseg.stepping.recorder, feseg.io.output): the files a serial run writes from
+memory are those DOLFINx's writer and the row-by-row writers wrote, and whatever ends a run (an
+interrupt, a numerical failure) every row, profile and frame evaluated so far is on disk."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ import h5py
 import numpy as np
 import pytest
 
-from feseg import recorder
-from feseg.output import read_csv
+from feseg.io.output import read_csv
 from feseg.params import load_config
 from feseg.run import Interrupted, SimulationError, simulate
+from feseg.stepping import recorder
 
 serial = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="the serial XDMF writer")
 
@@ -165,7 +165,7 @@ def _objects(path) -> dict:
 def test_profile_store_writes_what_h5py_writes(tmp_path):
     """ProfileStore's low-level writes (space-time rows, profile sets and their attributes)
     give the objects that h5py's resize / slice assignment / create_group / attrs give."""
-    from feseg.output import ProfileStore
+    from feseg.io.output import ProfileStore
 
     rng = np.random.default_rng(2)
     names, xi = ["light", "heavy"], np.linspace(0.0, 1.0, 11)
@@ -203,7 +203,7 @@ def test_profile_store_writes_what_h5py_writes(tmp_path):
 def test_csv_cells_are_fmt():
     """DiagnosticsCSV.write formats each cell as output._fmt does (floats and numpy floats to
     10 digits, everything else as text, missing columns empty)."""
-    from feseg.output import DiagnosticsCSV, _fmt
+    from feseg.io.output import DiagnosticsCSV, _fmt
 
     class _Sink(DiagnosticsCSV):
         def __init__(self, columns):  # no file: the queued rows only

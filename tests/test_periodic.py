@@ -1,4 +1,4 @@
-"""Periodic constraints by master–slave elimination (:mod:`feseg.periodic`).
+"""Periodic constraints by master–slave elimination (:mod:`feseg.fem.periodic`).
 
 Manufactured solutions on unit squares/cubes: the L2 errors of the reduced (periodic) problems
 must converge at the optimal rates (P1: 2, P2: 3; Taylor–Hood velocity 3, pressure 2), with
@@ -17,7 +17,7 @@ import ufl
 from dolfinx import fem, mesh
 from scipy.spatial import cKDTree
 
-from feseg.periodic import (
+from feseg.fem.periodic import (
     PeriodicLinearProblem,
     PeriodicMap,
     PeriodicNonlinearProblem,

@@ -1,4 +1,5 @@
-"""feseg.plotting and the demos' paper-style figures on small synthetic run folders (no solver)."""
+"""feseg.io.plotting and the demos' paper-style figures on small synthetic run folders (no
+solver)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,9 @@ import h5py
 import numpy as np
 import pytest
 
-from feseg import plotting
-from feseg.output import read_csv
-from feseg.plotting import plot_run, velocity_peak
+from feseg.io import plotting
+from feseg.io.output import read_csv
+from feseg.io.plotting import plot_run, velocity_peak
 
 DEMOS = Path(__file__).resolve().parents[1] / "demos"
 
@@ -145,7 +146,7 @@ def test_read_csv_empty_cells_and_header_only(tmp_path):
     p.write_text("t,h\n0,24\n10\n")
     with pytest.raises(ValueError, match="line 3"):
         read_csv(p)
-    assert plotting.read_csv is read_csv  # no second reader in feseg.plotting
+    assert plotting.read_csv is read_csv  # no second reader in feseg.io.plotting
     assert not hasattr(plotting, "read_diagnostics")
 
 

@@ -11,7 +11,7 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 
-from feseg.output import read_csv
+from feseg.io.output import read_csv
 
 CONFIG = """[mixture]
 names = ["light", "heavy"]
@@ -198,9 +198,9 @@ def test_checkpoints_within_checkpoint_wall_s_are_held_back(tmp_path, monkeypatc
     kill) writes none."""
     import h5py
 
-    from feseg import checkpoint
     from feseg.params import load_config
     from feseg.run import simulate
+    from feseg.stepping import checkpoint
 
     writes = []
     real = checkpoint.write
@@ -271,7 +271,7 @@ def test_a_second_signal_stops_within_the_newton_iteration(tmp_path):
     named, the handlers restored."""
     import h5py
 
-    from feseg.chute import ChuteModel
+    from feseg.models.column import ChuteModel
     from feseg.params import load_config
     from feseg.run import Interrupted, simulate
 

@@ -21,8 +21,8 @@ if str(ROOT) not in sys.path:  # the benchmarks package lives next to tests/
     sys.path.insert(0, str(ROOT))
 
 from benchmarks.instrument import recorded_run  # noqa: E402
-from feseg import analytic  # noqa: E402
 from feseg.params import DEFAULTS  # noqa: E402
+from feseg.reference import analytic  # noqa: E402
 
 RAW = {"numerics.bounds_tolerance": 0.5}
 

@@ -1,7 +1,7 @@
 """The exact zero-flux steady state of a binary mixture.
 
 Zero flux, f v_H = D df/dy, with 1/eta = gdot / (mu P_s) and steady mu P = g sin(theta) M,
-M(y) = int_y^h rho_b, gives (feseg.analytic.steady_segregation, times P / P_s for the
+M(y) = int_y^h rho_b, gives (feseg.reference.analytic.steady_segregation, times P / P_s for the
 segregation pressure floor)
 
     df/dy = -Delta_rho f (1 - f) / (6 c b tan(theta) M) * P / P_s,   P = (1 - a tan) g cos M.
@@ -9,7 +9,7 @@ segregation pressure floor)
 g, d and mu(I) drop out. With the floor the right side stays finite at the surface, so the
 profile is found by integrating in M from the surface (f = f_top) and shooting f_top until the
 layer has its thickness h; without it (P_s = P) it is the implicit solution
-ln f - R ln(1 - f) = kappa ln M + C0 of :func:`feseg.analytic.steady_segregation_binary`.
+ln f - R ln(1 - f) = kappa ln M + C0 of :func:`feseg.reference.analytic.steady_segregation_binary`.
 """
 
 import math
@@ -20,8 +20,8 @@ import scipy.integrate
 import scipy.optimize
 from helpers import run
 
-from feseg import analytic
 from feseg.params import DEFAULTS
+from feseg.reference import analytic
 
 R, C, B, THETA = 2.0, 3.0, 0.041, math.radians(25.0)
 
@@ -96,7 +96,7 @@ def test_steady_profile_converges_to_exact(steady_runs):
 
 @pytest.mark.mpi
 def test_floor_changes_centre_of_mass_little(steady_runs):
-    """Against the floor-free closed form (feseg.analytic: y_cm,H / h = 0.287 at c = 3).
+    """Against the floor-free closed form (feseg.reference.analytic: y_cm,H / h = 0.287 at c = 3).
 
     The automatic floor shrinks with the top cell, so the error must fall under refinement:
     |y_com,H/h - exact| = 1.5e-5, 4.0e-6, 2.7e-6 on 25, 50, 100 cells (docs/numerics-1d.md);

@@ -1,4 +1,4 @@
-"""feseg.timeseries: the crossing of two diagnostics series and an e-folding rate, on series
+"""feseg.io.timeseries: the crossing of two diagnostics series and an e-folding rate, on series
 whose answers are exact."""
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from feseg.timeseries import crossing, e_folding_rate
+from feseg.io.timeseries import crossing, e_folding_rate
 
 
 def test_crossing_of_two_lines_and_none():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from feseg.timestepping import bdf_weights, lagrange_weights, milne_factor, next_step
+from feseg.stepping.timestepping import bdf_weights, lagrange_weights, milne_factor, next_step
 
 
 def test_constant_step_weights_are_the_classical_bdf():

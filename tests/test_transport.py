@@ -3,9 +3,9 @@
 With a constant shear rate and viscosity, the binary equation of feseg (heavy species f,
 segregating down along e_n) is phi_t - d_z[S phi (1 - phi)] = d_z(D phi_z) with zero flux:
 a Burgers-type equation with exact steady (logistic) and transient (Cole-Hopf) solutions.
-Built from the same pieces as the chute model: :func:`feseg.segregation.segregation_flux`,
-:func:`feseg.segregation.species_flux`, :func:`feseg.forms.species_residual` and the BDF
-weights of :mod:`feseg.timestepping`.
+Built from the same pieces as the chute model: :func:`feseg.physics.segregation.segregation_flux`,
+:func:`feseg.physics.segregation.species_flux`, :func:`feseg.physics.forms.species_residual` and the
+BDF weights of :mod:`feseg.stepping.timestepping`.
 """
 
 import math
@@ -19,9 +19,10 @@ import pytest
 import ufl
 from dolfinx import fem, mesh
 
-from feseg import analytic, segregation
-from feseg.forms import species_residual
-from feseg.timestepping import bdf_weights
+from feseg.physics import segregation
+from feseg.physics.forms import species_residual
+from feseg.reference import analytic
+from feseg.stepping.timestepping import bdf_weights
 
 
 def solve_transport(S, D, t_end, cells, dt, degree=2, order=2, comm=MPI.COMM_SELF):

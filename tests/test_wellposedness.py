@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from feseg import rheology
 from feseg.params import ConfigError, load_config
+from feseg.physics import rheology
 
 MU_S, MU_M, I0 = math.tan(math.radians(20.16)), math.tan(math.radians(37.65)), 0.434
 

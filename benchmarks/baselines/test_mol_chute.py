@@ -2,8 +2,8 @@
 
 The agreement test between this peer solver and feseg itself lives in ``tests/`` of the
 main package (tests/test_peer_agreement.py); here the peer is only checked against exact
-results (:mod:`feseg.analytic`, itself checked against the literature in tests/test_analytic.py)
-and against the converged reference solution of the main case
+results (:mod:`feseg.reference.analytic`, itself checked against the literature in
+tests/test_analytic.py) and against the converged reference solution of the main case
 (``benchmarks/results/reference_1d.npz``).
 """
 
@@ -23,7 +23,7 @@ from benchmarks.baselines.mol_chute import (
     initial_profiles,
     solve,
 )
-from feseg import analytic
+from feseg.reference import analytic
 
 THETA = np.radians(25.0)
 REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference_1d.npz"

@@ -1,7 +1,7 @@
 """Files a run writes (rank 0 only). Rows are buffered in memory and reach the files at every
 checkpoint, at the end of the run (also an interrupted or failed one), and at least every
-``flush_every_s`` wall seconds (:meth:`feseg.recorder.Recorder.flush`), so a killed run loses at
-most the rows since the last flush, which ``--resume`` recomputes:
+``flush_every_s`` wall seconds (:meth:`feseg.stepping.recorder.Recorder.flush`), so a killed run
+loses at most the rows since the last flush, which ``--resume`` recomputes:
 
 * ``diagnostics.csv``: one row per ``output.every``;
 * ``profiles.h5``: ``/raw/<k>`` and ``/avg/<k>`` groups (attribute ``t``) with datasets y, f_<name>,

@@ -22,7 +22,7 @@ def velocity_gradient(
     """L_ab = du_a/dx_b as a 3x3 tensor; derivatives along axes not in the mesh vanish.
 
     ``grad`` (shape (n_velocity, n_mesh)) replaces ``ufl.grad(u)``: the derivatives of a
-    Fourier jet (:mod:`feseg.linear_stability`)."""
+    Fourier jet (:mod:`feseg.analysis.linear_stability`)."""
     g = ufl.grad(u) if grad is None else grad  # shape (n_velocity, n_mesh)
     rows = []
     for a in AXES:

@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from feseg.timestepping import bdf_weights, milne_factor, next_step
+from feseg.stepping.timestepping import bdf_weights, milne_factor, next_step
 
 #: iterations of the layer-height fixed point before a step is rejected
 H_ITER_MAX = 8
@@ -89,8 +89,8 @@ class History:
         """u(t) = sum_j l_j(t) u_j through the newest ``n`` states (also h).
 
         The arithmetic of ``sum(l_j * u_j)`` with the weights of
-        :func:`feseg.timestepping.lagrange_weights`, operation for operation (the same bits),
-        in place and with the weights in Python floats (a third of the time)."""
+        :func:`feseg.stepping.timestepping.lagrange_weights`, operation for operation (the same
+        bits), in place and with the weights in Python floats (a third of the time)."""
         sts = self.states[:n]
         if len(sts) == 1 or abs(t - sts[0].t) < 1e-12:
             return State(t, sts[0].x, sts[0].h)
@@ -106,8 +106,8 @@ class History:
 
 
 def _lagrange_weights(nodes: list[float], t: float) -> list[float]:
-    """:func:`feseg.timestepping.lagrange_weights` in Python floats: l_j(t) = prod_k (t - x_k)
-    / (x_j - x_k), the same operations in the same order (the same bits)."""
+    """:func:`feseg.stepping.timestepping.lagrange_weights` in Python floats: l_j(t) = prod_k (t -
+    x_k) / (x_j - x_k), the same operations in the same order (the same bits)."""
     x = [float(v) for v in nodes]
     w = []
     for j, xj in enumerate(x):

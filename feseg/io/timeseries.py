@@ -1,4 +1,4 @@
-"""Reading a run's diagnostics over time (``diagnostics.csv`` columns, :func:`feseg.output.
+"""Reading a run's diagnostics over time (``diagnostics.csv`` columns, :func:`feseg.io.output.
 read_csv`): when two series cross, and at what rate a series grows or decays.
 
 One definition of each for the demos and the benchmarks that compare runs."""

@@ -2,9 +2,9 @@
 
 Events (diagnostics rows, raw and 20-snapshot-averaged profiles, XDMF frames) fall at fixed
 times. Between two accepted steps they are evaluated on the state of the integrator's own
-interpolating polynomial (:meth:`feseg.stepper.History.polynomial`), so output times never
+interpolating polynomial (:meth:`feseg.stepping.stepper.History.polynomial`), so output times never
 constrain the step size. Rank 0 writes the CSV and HDF5 files, every rank the XDMF under MPI
-(a serial run writes it with :class:`feseg.output.FieldsXDMF`); every rank-0 file operation goes
+(a serial run writes it with :class:`feseg.io.output.FieldsXDMF`); every rank-0 file operation goes
 through :func:`feseg.parallel.on_root`.
 
 What is written is buffered in memory and reaches the disk at every checkpoint, at the end of the
@@ -33,10 +33,10 @@ from dolfinx.io import XDMFFile
 from dolfinx.mesh import to_string
 
 import feseg
-from feseg.output import DiagnosticsCSV, FieldsXDMF, ProfileStore
+from feseg.io.output import DiagnosticsCSV, FieldsXDMF, ProfileStore
 from feseg.parallel import OutputError, on_root
 from feseg.params import Config
-from feseg.stepper import History
+from feseg.stepping.stepper import History
 
 log = logging.getLogger("feseg")
 

@@ -25,7 +25,7 @@ from dolfinx import fem
 
 from feseg.parallel import on_root
 from feseg.params import DEFAULTS, Config, ConfigError
-from feseg.stepper import History, State
+from feseg.stepping.stepper import History, State
 
 #: keys a resume may change (everything else is the physics or the discretisation): the end
 #: time, the outputs, and how the Newton systems are solved (the linear solver and the Jacobian

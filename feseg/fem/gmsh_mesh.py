@@ -1,14 +1,14 @@
 """gmsh meshes of the cross-section and the box as DOLFINx meshes with physical-group tags.
 
 The meshes are those of the builders in ``meshes/section.py`` and ``meshes/box.py`` (the repo's
-gmsh scripts): the layouts of :func:`feseg.cross_section.section_mesh` and
-:func:`feseg.box.box_mesh` (same nodes, same cells, in another order), plus facet tags of the
+gmsh scripts): the layouts of :func:`feseg.models.section.section_mesh` and
+:func:`feseg.models.box.box_mesh` (same nodes, same cells, in another order), plus facet tags of the
 physical groups and, for the section, an optional grading toward both side walls (a walled
 flume). The gmsh model is built on rank 0 only and distributed by
 :func:`dolfinx.io.gmsh.model_to_mesh` with ghost mode ``shared_facet`` (as the built-in meshes:
 the models' interior-facet terms need it). gmsh is imported only when a mesh is built.
 
-A model uses them through :meth:`feseg.cross_section.CrossSectionModel._make_mesh`, e.g.::
+A model uses them through :meth:`feseg.models.section.CrossSectionModel._make_mesh`, e.g.::
 
     def _make_mesh(self, nu):
         msh, _, _ = gmsh_mesh.section(self.comm, nu["cells"], self.nz, self.h_ref,
@@ -40,7 +40,7 @@ def builders(name: str) -> ModuleType:
     if name not in _loaded:
         path = MESHES_DIR / f"{name}.py"
         if not path.is_file():
-            raise FileNotFoundError(f"gmsh builder {path} not found (feseg.gmsh_mesh needs the "
+            raise FileNotFoundError(f"gmsh builder {path} not found (feseg.fem.gmsh_mesh needs the "
                                     "repository checkout: pip install -e .)")
         spec = importlib.util.spec_from_file_location(f"feseg._gmsh_builders_{name}", path)
         module = importlib.util.module_from_spec(spec)
@@ -103,7 +103,7 @@ def section(comm: MPI.Comm, ny: int, nz: int, h: float, width: float, grading: f
     """The cross-section [0, h] x [0, W] (coordinates x[0] = y, x[1] = z) in ny x nz
     quadrilaterals, built with gmsh (``meshes/section.py``), on ``comm``.
 
-    The nodes are those of :func:`feseg.cross_section.section_mesh`: uniform in
+    The nodes are those of :func:`feseg.models.section.section_mesh`: uniform in
     (xi, s) in [0, 1]^2, mapped to
 
         y = h [(1 - g) xi + g (1 - (1 - xi)^2)]                            (g = grading),
@@ -127,7 +127,7 @@ def box(comm: MPI.Comm, nx: int, ny: int, nz: int, length: float, h: float, widt
     """The box [0, L] x [0, h] x [0, W] (coordinates (x, y, z)) in nx x ny x nz hexahedra,
     built with gmsh (``meshes/box.py``), on ``comm``.
 
-    The nodes are those of :func:`feseg.box.box_mesh`: uniform in x and z, and in y
+    The nodes are those of :func:`feseg.models.box.box_mesh`: uniform in x and z, and in y
 
         y = h [(1 - g) xi + g (1 - (1 - xi)^2)],   xi in [0, 1] uniform   (g = grading),
 

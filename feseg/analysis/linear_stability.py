@@ -6,7 +6,7 @@ A base state w0(y) = (u_x(y), 0, 0; p(y); f_i(y)) of the cross-section, which is
 
     w = w0(y) + [w_c(y) cos(kz) + w_s(y) sin(kz)] e^{sigma t},
 
-and the cross-section residual R(w; v) of :class:`feseg.mixture_flow.Mixture` (the same closures
+and the cross-section residual R(w; v) of :class:`feseg.physics.mixture.Mixture` (the same closures
 and weak form as the time-stepping model, evaluated on *jets*: a field with its y- and
 z-derivatives) is linearised about w0. With d/dz (w_c cos + w_s sin) = k (w_s cos - w_c sin), the
 z-average of the linearised form over one wavelength is exactly the mean of its values at the two
@@ -62,8 +62,8 @@ import numpy as np
 import ufl
 from dolfinx import fem, mesh
 
-from feseg.mixture_flow import GranularMixture, Jet, Mixture, Tests
 from feseg.params import Config
+from feseg.physics.mixture import GranularMixture, Jet, Mixture, Tests
 
 MESH_AXES = ("y", "z")
 OBLIQUE_AXES = ("x", "y", "z")

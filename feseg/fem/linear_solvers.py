@@ -71,7 +71,7 @@ def ksp_options(name: str, comm: MPI.Comm, saddle_point: bool) -> dict:
 def split_index_sets(W, pm, multiplier: bool) -> tuple[PETSc.IS, PETSc.IS]:
     """Global reduced indices of the two splits: [u, f] (sub-spaces 0 and 2) and [p] (sub 1)
     plus the multiplier (the last unknown, on the last rank). ``pm`` is the
-    :class:`feseg.periodic.PeriodicMap` of W; slaves are left out (they are not unknowns)."""
+    :class:`feseg.fem.periodic.PeriodicMap` of W; slaves are left out (they are not unknowns)."""
     comm = pm.comm
     keep = np.zeros(pm.n_owned, dtype=bool)
     keep[pm.nonslaves] = True

@@ -10,14 +10,14 @@ Unknowns on the interval [0, h] (y normal to the base), in ONE mixed space:
 All closures are implicit and enter one Newton system with the exact (UFL-derived) Jacobian:
 
 * gdot = sqrt(2 D:D + eps^2), D = sym(grad u) (the x-z-invariant kinematics of
-  :mod:`feseg.kinematics`), I = gdot d sqrt(rho_mix / P), mu(I), phi(I), a(I);
+  :mod:`feseg.physics.kinematics`), I = gdot d sqrt(rho_mix / P), mu(I), phi(I), a(I);
 * deviatoric stress tau = mu(I) P D / (gdot / 2), i.e. tau_xy = mu P v'/sqrt(v'^2 + eps^2);
 * sigma solves the lithostatic balance d sigma/dy = -phi(I) rho_mix g cos(theta), sigma(h) = 0
-  (least squares, :func:`feseg.forms.lithostatic_residual`), and P = (1 - a(I) tan(theta)) sigma
-  (:func:`feseg.rheology.pressure_from_normal_stress`), so that P, I and phi are consistent at
-  every Newton iterate (nothing is lagged). The cost is one extra scalar field (k cells + 1
-  unknowns) whose column coupling the direct solver handles; the Jacobian stays exact;
-* segregation velocity and diffusivity of :mod:`feseg.segregation`.
+  (least squares, :func:`feseg.physics.forms.lithostatic_residual`), and P = (1 - a(I) tan(theta))
+  sigma (:func:`feseg.physics.rheology.pressure_from_normal_stress`), so that P, I and phi are
+  consistent at every Newton iterate (nothing is lagged). The cost is one extra scalar field (k
+  cells + 1 unknowns) whose column coupling the direct solver handles; the Jacobian stays exact;
+* segregation velocity and diffusivity of :mod:`feseg.physics.segregation`.
 
 The layer height h(t) = h_min phi_max / mean(phi) is applied, as in the paper, by rescaling the
 grid (the nodal values are kept): the geometry is scaled before each step to the h of the
@@ -40,34 +40,21 @@ import ufl
 from dolfinx import cpp as _cpp
 from dolfinx import fem, mesh
 
-from feseg import initial, kinematics, rheology, segregation
-from feseg.forms import lithostatic_residual, momentum_residual, species_residual
-from feseg.linear_solvers import ksp_options
+from feseg.fem.newton import newton_options
+from feseg.models import initial
+from feseg.models.base import SteppedModelMixin, grade_towards_surface
 from feseg.params import Config
+from feseg.physics import kinematics, rheology, segregation
+from feseg.physics.closures import (
+    Closures,
+    friction,
+    model_constants,
+    segregation_pressure_floor,
+)
+from feseg.physics.forms import lithostatic_residual, momentum_residual, species_residual
 
 MESH_AXES = ("y",)
 VELOCITY_AXES = ("x",)
-
-
-@dataclass
-class Closures:
-    """UFL expressions of every derived field, for one mixed Function."""
-
-    u: object
-    f: list  # all N concentrations (the last is 1 - sum of the others)
-    P: object
-    shear_rate: object
-    I: object
-    mu: object
-    phi: object
-    a: object
-    rho_mix: object
-    rho_b: object
-    tau: object
-    tau_xy: object
-    sigma: object
-    inv_eta: object
-    fluxes: list  # J_i for the N-1 unknown species
 
 
 @dataclass
@@ -98,160 +85,12 @@ class _PointTerms:
         return np.add.reduce(terms, axis=0, initial=-0.0)
 
 
-def illposed_indicator(I: object, window: tuple[float, float], regularisation: str) -> object:
-    """1 where the mu(I) law in use is ill-posed (Barker et al. 2015), else 0: outside the
-    window (I_1^N, I_2^N) for the JFP law, above I_2^N with the Barker-Gray regularisation."""
-    lo, hi = window
-    high = ufl.conditional(ufl.gt(I, hi), 1.0, 0.0)
-    if regularisation == "barker-gray-2017":
-        return high
-    return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
-
-
-class SteppedModelMixin:
-    """What every model shares: the stepper interface (:class:`feseg.stepper.SteppedModel`) on
-    top of ``comm``, ``cfg``, ``N``, ``idx_u``, ``idx_f``, ``I_window`` and a
-    ``mean_packing_fraction(state)``."""
-
-    def illposed_indicator(self, I: object) -> object:
-        """:func:`illposed_indicator` of this model's law."""
-        return illposed_indicator(I, self.I_window, self.cfg["rheology.regularisation"])
-
-    def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
-        """Interpolate the expressions ``self._exprs`` (all, or ``fields``) into ``funcs`` and
-        gather their owned values on rank 0: {name: [array per rank]} there, None elsewhere."""
-        data = {}
-        for n, e in self._exprs.items():
-            if fields is not None and n not in fields:
-                continue
-            fn = funcs[n]
-            fn.interpolate(e)
-            data[n] = self.gather_owned(fn.x.array[: self._n_owned])
-        return data if self.comm.rank == 0 else None
-
-    def gather_owned(self, values: np.ndarray) -> list[np.ndarray] | None:
-        """[copy of ``values`` of each rank] on rank 0, None elsewhere (collective); on one
-        rank no MPI call (a pickled ``comm.gather`` costs ~50 us even there)."""
-        if self.comm.size == 1:
-            return [values.copy()]
-        return self.comm.gather(values.copy(), root=0)
-
-    def implied_height(self, state: np.ndarray) -> float:
-        """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
-        phi = self.mean_packing_fraction(state)
-        return self.cfg["chute.h_min"] * self.cfg["rheology.phi_max"] / phi
-
-    def is_finite(self, state: np.ndarray) -> bool:
-        """Every dof finite on every rank (collective)."""
-        return self.comm.allreduce(bool(np.all(np.isfinite(state))), op=MPI.LAND)
-
-    def bounds(self, state: np.ndarray) -> tuple[float, float] | None:
-        """(min, max) over all ranks of every f_i (f_N = 1 - sum included); None for N = 1."""
-        if self.N == 1:
-            return None
-        fv = self.species_values(state)
-        lo = self.comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
-        hi = self.comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
-        return float(lo), float(hi)
-
-    def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
-        """max(|e_v|_inf / (v_rtol max(|v|_inf, 1e-2)), |e_f|_inf / f_atol) over all ranks."""
-        nu = self.cfg.sections["numerics"]
-        ev = np.abs(e[self.idx_u]).max(initial=0.0)
-        vmax = np.abs(new[self.idx_u]).max(initial=0.0)
-        ef = np.abs(e[self.idx_f]).max(initial=0.0) if self.idx_f is not None else 0.0
-        loc, glob = np.array([ev, vmax, ef], dtype=float), np.empty(3)
-        self.comm.Allreduce(loc, glob, op=MPI.MAX)
-        ev, vmax, ef = glob
-        return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
-
-    #: the grains' stochastic species flux (:mod:`feseg.fluctuations`); None: deterministic
-    fluctuations = None
-
-    #: retry a failed lagged-Jacobian solve with fresh Jacobians (see :meth:`solve`)
-    retry_with_fresh_jacobian = True
-
-    def solve(self) -> tuple[int, int, int]:
-        """One Newton solve from the current ``w``; (reason, Newton its, linear its).
-
-        With ``numerics.jacobian_lag`` > 1 a failed solve is retried once from the same start
-        with a fresh Jacobian at every iteration: the stale factorisation a chord method keeps
-        (across steps, with ``jacobian_lag_persists``) can fail where Newton converges, and it
-        would fail again at every smaller dt (seen in the ternary cross-section at t = 339,
-        docs/model-2d.md). The iteration counts include both solves."""
-        lag = self.cfg["numerics.jacobian_lag"]
-        x0 = self.w.x.array.copy() if lag > 1 and self.retry_with_fresh_jacobian else None
-        self.problem.solve()
-        s = self.snes
-        reason, its, lits = (s.getConvergedReason(), s.getIterationNumber(),
-                             s.getLinearSolveIterations())
-        if reason < 0 and x0 is not None:
-            self.w.x.array[:] = x0
-            opts, key = PETSc.Options(), f"{s.getOptionsPrefix() or ''}snes_lag_jacobian"
-            opts[key] = 1
-            s.setFromOptions()
-            try:
-                self.problem.solve()
-            finally:
-                opts[key] = lag
-                s.setFromOptions()
-            self.fresh_jacobian_retries = getattr(self, "fresh_jacobian_retries", 0) + 1
-            reason = s.getConvergedReason()
-            its += s.getIterationNumber()
-            lits += s.getLinearSolveIterations()
-        return reason, its, lits
-
-    def species_values(self, arr: np.ndarray) -> np.ndarray:
-        """Nodal values of all N species, shape (n_nodes, N), from a state array."""
-        if self.N == 1:
-            return np.ones((1, 1))
-        fu = arr[self.idx_f].reshape(-1, self.N - 1)
-        return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
-
-
-
-def model_constants(msh: mesh.Mesh, cfg: Config) -> tuple[dict, list, tuple[float, float]]:
-    """Every parameter as a fem.Constant (one compiled form serves all parameter values), the
-    particle masses, and the well-posed I window with the Barker-Gray constants bg_I1, bg_A."""
-    const = lambda v: fem.Constant(msh, PETSc.ScalarType(v))
-    rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
-    th = cfg.theta
-    par = {
-        "sin": const(math.sin(th)), "cos": const(math.cos(th)), "tan": const(math.tan(th)),
-        "c": const(sg["c"]), "b": const(sg["b"]),
-        "pressure_floor": const(segregation_pressure_floor(cfg)),
-        **{k: const(rh[k]) for k in ("mu_s", "mu_m", "I0", "phi_max", "beta", "a_constant",
-                                     "shear_rate_eps", "pressure_min")},
-    }
-    window = rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
-    par["bg_I1"] = const(window[0])
-    par["bg_A"] = const(rheology.barker_gray_constant(window[0], rh["mu_s"], rh["mu_m"],
-                                                      rh["I0"]))
-    return par, [const(float(m)) for m in cfg.masses], window
-
-
-def friction(I: object, par: dict, cfg: Config) -> object:
-    """mu(I): JFP, or with the Barker-Gray (2017) low-I branch (``rheology.regularisation``)."""
-    if cfg["rheology.regularisation"] == "barker-gray-2017":
-        return rheology.friction_coefficient_regularised(
-            I, par["mu_s"], par["mu_m"], par["I0"], par["bg_I1"], par["bg_A"])
-    return rheology.friction_coefficient(I, par["mu_s"], par["mu_m"], par["I0"])
-
-
 def interval_mesh(comm: MPI.Comm, cells: int, h: float, grading: float) -> mesh.Mesh:
     """Interval [0, h]; ``grading`` g in [0, 1) refines towards the free surface with the map
     y = h [(1 - g) xi + g (1 - (1 - xi)^2)] (cell size near y = h shrinks by 1 - g)."""
     msh = mesh.create_interval(comm, cells, [0.0, h], ghost_mode=mesh.GhostMode.shared_facet)
     grade_towards_surface(msh, 0, h, grading)
     return msh
-
-
-def grade_towards_surface(msh: mesh.Mesh, axis: int, h: float, grading: float) -> None:
-    """Move the nodes of a mesh on 0 <= x[axis] <= h by y = h [(1 - g) xi + g (1 - (1 - xi)^2)],
-    xi = x[axis] / h (nothing for g = 0): the grading of every model's mesh."""
-    if grading > 0:
-        xi = msh.geometry.x[:, axis] / h
-        msh.geometry.x[:, axis] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
 
 
 class ChuteModel(SteppedModelMixin):
@@ -631,52 +470,3 @@ class ChuteModel(SteppedModelMixin):
         return res
 
 
-def newton_options(nu: dict, comm: MPI.Comm, saddle_point: bool) -> dict:
-    """PETSc options of every model's Newton solve: newtonls with a backtracking line search,
-    the ``numerics.snes_*`` tolerances, at least one iteration, and the linear solver of
-    ``numerics.linear_solver`` (:func:`feseg.linear_solvers.ksp_options`; ``saddle_point``: the
-    cross-section's velocity-pressure system); with ``numerics.jacobian_lag`` = k > 1 the
-    Jacobian (and its factorisation) is rebuilt only every k Newton iterations
-    (``snes_lag_jacobian``), and with ``numerics.jacobian_lag_persists`` also across solves,
-    i.e. time steps (a chord method on a stale factorisation)."""
-    opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
-            "snes_atol": nu["snes_atol"], "snes_rtol": nu["snes_rtol"], "snes_stol": 1e-12,
-            "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
-            "snes_divergence_tolerance": -1,
-            **ksp_options(nu["linear_solver"], comm, saddle_point)}
-    if nu["jacobian_lag"] > 1:
-        opts["snes_lag_jacobian"] = nu["jacobian_lag"]
-    if nu["jacobian_lag_persists"]:
-        opts["snes_lag_jacobian_persists"] = True
-    return opts
-
-
-def segregation_pressure_floor(cfg: Config) -> float:
-    """P_floor of :func:`feseg.segregation.inverse_viscosity`.
-
-    ``auto``: the weight of the top two node intervals at the densest packing,
-    g cos(theta) phi_max max(rho_i) 2 dy_top / k (k the degree; for P2 one cell, for P1 two), a
-    numerical regularisation that vanishes under refinement (so the discrete steady state
-    converges to the floor-free exact one). One P1 cell is not enough: P1 on 400 cells then
-    dips to f = -1.25e-3 below the surface at t ~ 60 (docs/stability-1d.md).
-    """
-    value = cfg["segregation.pressure_floor"]
-    if value != "auto":
-        return float(value)
-    n, g = cfg["numerics.cells"], cfg["numerics.surface_grading"]
-    dy_top = cfg["chute.h_min"] * ((1 - g) / n + g / n**2)
-    rho_max = 6.0 / math.pi * float(max(cfg.masses))
-    k = cfg["numerics.degree"]
-    return math.cos(cfg.theta) * cfg["rheology.phi_max"] * rho_max * 2.0 * dy_top / k
-
-
-SNES_REASONS = {
-    getattr(PETSc.SNES.ConvergedReason, n): n
-    for n in dir(PETSc.SNES.ConvergedReason)
-    if not n.startswith("_") and isinstance(getattr(PETSc.SNES.ConvergedReason, n), int)
-}
-
-
-def reason_name(reason: int) -> str:
-    """PETSc's name for a SNES converged reason."""
-    return SNES_REASONS.get(reason, str(reason))

@@ -69,9 +69,9 @@ import numpy as np
 import ufl
 from dolfinx import fem, la
 
+from feseg.fem.periodic import PeriodicLinearProblem, PeriodicMap, lu_options
 from feseg.parallel import SimulationError
 from feseg.params import NOISE_BASE_INTERVAL, NOISE_MAX_LEVEL, noise_interval_level
-from feseg.periodic import PeriodicLinearProblem, PeriodicMap, lu_options
 
 #: volume of a grain of diameter d = 1
 GRAIN_VOLUME = math.pi / 6.0

@@ -1,7 +1,7 @@
 """PNG figures of a run folder, in the style of the paper's figures (matplotlib, Agg backend).
 
 :func:`plot_run` reads ``diagnostics.csv`` and, if present, ``profiles.h5`` and ``config.toml``
-(see :mod:`feseg.output`) and writes
+(see :mod:`feseg.io.output`) and writes
 
 * ``profiles.png``: f_i, v_x, P, tau, I and phi against depth y at the profile times;
 * ``spacetime_<name>.png``: f_<name> over (t, y), y = xi h(t), for each species;
@@ -14,7 +14,7 @@ paper-style figures of the demos (``demos/casetools.py``), so that both look ali
 
 Units as in :mod:`feseg.params`: lengths in d, times in sqrt(d/g), velocities in sqrt(g d),
 stresses in m_L g / d^2. This module uses only numpy, h5py, matplotlib (imported when needed)
-and the readers of :mod:`feseg.output`; it imports no dolfinx, although importing the ``feseg``
+and the readers of :mod:`feseg.io.output`; it imports no dolfinx, although importing the ``feseg``
 package still loads it (``feseg/__init__.py``).
 """
 
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from feseg.output import read_csv
+from feseg.io.output import read_csv
 
 #: colour map of the concentration maps and of the profile-time sequences
 CMAP = "inferno"

@@ -5,17 +5,18 @@ later) and for the linear stability analysis, which evaluates the same residual 
 A *jet* is a field together with its derivatives along the mesh axes: the value u (3-vector,
 (u_x, u_y, u_z)), its gradient G_u (3 x n_mesh), p, the unknown concentrations f_1..f_{N-1} and
 their gradients. On a mesh they come from ``ufl.grad``; for a Fourier mode e^{ikz} on a 1D
-profile the z-derivative is k times the partner of a cos/sin pair (:mod:`feseg.linear_stability`).
+profile the z-derivative is k times the partner of a cos/sin pair
+(:mod:`feseg.analysis.linear_stability`).
 
-With L = grad u (3x3, derivatives off the mesh are zero; :mod:`feseg.kinematics`):
+With L = grad u (3x3, derivatives off the mesh are zero; :mod:`feseg.physics.kinematics`):
 
     rho_b (u_t + L u - g) = div sigma,        div u = tr L = 0,
     f_t + div(u_plane f + J_i) = 0,           J_i = (f_i v_i) e_y - D grad f_i,
 
 with the constitutive closures of a :class:`Mixture` subclass: :class:`GranularMixture` (the
-mu(I) mixture of :mod:`feseg.rheology` and :mod:`feseg.segregation`, the model of the paper) or
-:class:`NewtonianMixture` (constant viscosity per species, no segregation or diffusion: the
-Rayleigh-Taylor benchmarks of geodynamics, run through the same forms).
+mu(I) mixture of :mod:`feseg.physics.rheology` and :mod:`feseg.physics.segregation`, the model of
+the paper) or :class:`NewtonianMixture` (constant viscosity per species, no segregation or
+diffusion: the Rayleigh-Taylor benchmarks of geodynamics, run through the same forms).
 """
 
 from __future__ import annotations
@@ -29,9 +30,10 @@ from petsc4py import PETSc
 import ufl
 from dolfinx import fem, mesh
 
-from feseg import kinematics, rheology, segregation
-from feseg.chute import friction, illposed_indicator, model_constants
-from feseg.forms import (
+from feseg.params import Config, warn_low_pressure_floor
+from feseg.physics import kinematics, rheology, segregation
+from feseg.physics.closures import friction, illposed_indicator, model_constants
+from feseg.physics.forms import (
     cauchy_stress,
     continuity_residual,
     convective_acceleration,
@@ -39,7 +41,6 @@ from feseg.forms import (
     species_residual,
     supg_residual,
 )
-from feseg.params import Config, warn_low_pressure_floor
 
 VELOCITY_AXES = ("x", "y", "z")
 
@@ -174,7 +175,8 @@ class GranularMixture(Mixture):
         return illposed_indicator(cl["I"], self.I_window, self.cfg["rheology.regularisation"])
 
     def transport(self, cl: dict, grad_f: list) -> tuple[list, list]:
-        """J_i = f_i^+ v_i e_y - b gdot d^2 grad f_i with v_i of :mod:`feseg.segregation`."""
+        """J_i = f_i^+ v_i e_y - b gdot d^2 grad f_i with v_i of
+        :mod:`feseg.physics.segregation`."""
         k, f = self.par, cl["f"]
         inv_eta = segregation.inverse_viscosity(cl["gdot"], cl["mu"], cl["P"],
                                                 k["pressure_floor"])

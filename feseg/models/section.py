@@ -7,7 +7,7 @@ Unknowns in ONE mixed space on a structured quadrilateral mesh:
 * p                      Q1 (Taylor-Hood: inf-sup stable),
 * f = (f_1..f_{N-1})     Q2 (f_N = 1 - sum f_i), the degree of the velocity, as in 1D.
 
-With L = grad u (3x3, x-derivatives zero, :mod:`feseg.kinematics`), D = sym L,
+With L = grad u (3x3, x-derivatives zero, :mod:`feseg.physics.kinematics`), D = sym L,
 gdot = sqrt(2 D:D + eps^2), I = gdot d sqrt(rho_mix / p_eff), p_eff = smooth max(p, p_min):
 
     rho_b (du/dt + L u - g) = div sigma,          g = g (sin theta, -cos theta, 0),
@@ -18,10 +18,10 @@ gdot = sqrt(2 D:D + eps^2), I = gdot d sqrt(rho_mix / p_eff), p_eff = smooth max
 with rho_b = phi(I) rho_mix, beta = a tan(theta) / (1 - a tan(theta)) (the stress anisotropy
 as an extra normal stress on planes parallel to the base: in x-, z-invariant flow the normal
 stress there is p / (1 - a tan(theta)), which is the 1D closure P = (1 - a tan(theta)) sigma_yy
-exactly), and the segregation flux and diffusivity of :mod:`feseg.segregation`.
+exactly), and the segregation flux and diffusivity of :mod:`feseg.physics.segregation`.
 
 Boundaries: no slip at the base; a flat free-slip lid (u_y = 0, zero tangential traction);
-periodic sides (:mod:`feseg.periodic`) or side walls: free-slip (u_z = 0), no-slip (u = 0) or
+periodic sides (:mod:`feseg.fem.periodic`) or side walls: free-slip (u_z = 0), no-slip (u = 0) or
 Coulomb friction (u_z = 0 and a tangential traction mu_w P against the slip). Zero total species
 flux through every boundary (natural). The pressure gauge is one global multiplier: the mean of p
 over the lid is zero, so the lid carries no mean normal load and the z-invariant state is the
@@ -43,15 +43,17 @@ import numpy as np
 import ufl
 from dolfinx import fem, la, mesh
 
-from feseg import initial, rheology
-from feseg.chute import SteppedModelMixin, grade_towards_surface, newton_options, reason_name
-from feseg.entropy_viscosity import EntropyViscosity
-from feseg.fluctuations import Fluctuations
-from feseg.interface_sharpening import InterfaceSharpening
-from feseg.linear_solvers import attach_splits
-from feseg.mixture_flow import GranularMixture, Mixture, Tests, mesh_jet
+from feseg.fem.linear_solvers import attach_splits
+from feseg.fem.newton import newton_options, reason_name
+from feseg.fem.periodic import PeriodicMap, PeriodicNonlinearProblem
+from feseg.models import initial
+from feseg.models.base import SteppedModelMixin, grade_towards_surface
 from feseg.params import Config
-from feseg.periodic import PeriodicMap, PeriodicNonlinearProblem
+from feseg.physics import rheology
+from feseg.physics.entropy_viscosity import EntropyViscosity
+from feseg.physics.fluctuations import Fluctuations
+from feseg.physics.interface_sharpening import InterfaceSharpening
+from feseg.physics.mixture import GranularMixture, Mixture, Tests, mesh_jet
 
 MESH_AXES = ("y", "z")
 VELOCITY_AXES = ("x", "y", "z")
@@ -64,7 +66,7 @@ __all__ = ["CrossSectionModel", "reason_name", "section_mesh"]
 def section_mesh(comm: MPI.Comm, ny: int, nz: int, h: float, width: float,
                  grading: float) -> mesh.Mesh:
     """Quadrilaterals on [0, h] x [0, W] (coordinates x[0] = y, x[1] = z), graded toward the
-    surface in y with the map of :func:`feseg.chute.interval_mesh`."""
+    surface in y with the map of :func:`feseg.models.column.interval_mesh`."""
     msh = mesh.create_rectangle(comm, [np.array([0.0, 0.0]), np.array([h, width])], [ny, nz],
                                 mesh.CellType.quadrilateral,
                                 ghost_mode=mesh.GhostMode.shared_facet)
@@ -85,7 +87,8 @@ class CrossSectionModel(SteppedModelMixin):
 
     The geometry enters only through :attr:`MESH_AXES` (the axes the mesh spans, in the order of
     its coordinates), :meth:`_make_mesh`, :meth:`periodic_directions` and
-    :meth:`interface_displacement`: :class:`feseg.box.BoxModel` is this model on a 3D mesh."""
+    :meth:`interface_displacement`: :class:`feseg.models.box.BoxModel` is this model on a 3D
+    mesh."""
 
     captures_overturning = True
     MESH_AXES = MESH_AXES
@@ -95,7 +98,7 @@ class CrossSectionModel(SteppedModelMixin):
                  physics: Callable[..., Mixture] = GranularMixture):
         """``source(model, tests) -> ufl.Form`` is added to the residual (manufactured
         solutions); None for the physical model. ``physics(msh, cfg, mesh_axes)`` builds the
-        closures (:mod:`feseg.mixture_flow`): the granular mixture of the paper by default."""
+        closures (:mod:`feseg.physics.mixture`): the granular mixture of the paper by default."""
         self.cfg, self.comm, self.prefix = cfg, comm, prefix
         self.N = cfg.n_species
         self.masses = [float(m) for m in cfg.masses]
@@ -156,10 +159,10 @@ class CrossSectionModel(SteppedModelMixin):
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
         """The (y, z) quadrilateral mesh of :func:`section_mesh`, or (``numerics.mesh =
-        "gmsh"``) the same built by gmsh (:func:`feseg.gmsh_mesh.section`), optionally graded
+        "gmsh"``) the same built by gmsh (:func:`feseg.fem.gmsh_mesh.section`), optionally graded
         toward the side walls (``numerics.wall_grading``)."""
         if nu["mesh"] == "gmsh":
-            from feseg import gmsh_mesh
+            from feseg.fem import gmsh_mesh
 
             return gmsh_mesh.section(self.comm, nu["cells"], self.nz, self.h_ref, self.width,
                                      nu["surface_grading"], nu["wall_grading"])[0]
@@ -178,7 +181,7 @@ class CrossSectionModel(SteppedModelMixin):
         return [(self.iz, 0.0, self.width)]
 
     def interface_displacement(self, x: np.ndarray) -> np.ndarray:
-        """eta at the points x (3, n) (:func:`feseg.initial.interface_displacement` of z)."""
+        """eta at the points x (3, n) (:func:`feseg.models.initial.interface_displacement` of z)."""
         return initial.interface_displacement(self.cfg, x[self.iz])
 
     # ------------------------------------------------------------------ physics
@@ -195,7 +198,7 @@ class CrossSectionModel(SteppedModelMixin):
 
     def _residual(self) -> ufl.Form:
         """Momentum + continuity + species residual of the BDF-q step
-        (:meth:`feseg.mixture_flow.Mixture.residual`)."""
+        (:meth:`feseg.physics.mixture.Mixture.residual`)."""
         cl = self.closures(self.w)
         parts_n, parts_nm1 = ufl.split(self.w_n), ufl.split(self.w_nm1)
         a0, a1, a2 = self.alpha
@@ -231,14 +234,14 @@ class CrossSectionModel(SteppedModelMixin):
         return mu_w * P * ufl.dot(u, w_u) / slip * self.ds_walls
 
     def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
-        """The stepper's scaled error (:meth:`feseg.chute.SteppedModelMixin.error_norm`), and
+        """The stepper's scaled error (:meth:`feseg.models.base.SteppedModelMixin.error_norm`), and
         with ``numerics.plane_rtol`` = r > 0 the in-plane velocity's against its own size,
 
             |e_plane|_inf / (r max(|u_plane|_inf, PLANE_FLOOR)),   u_plane = (u_y, u_z),
 
         so that the step follows the instability while it is small beside the downslope
         shear (:meth:`plane_error`). With fluctuations, the species error is seen through
-        their filter (:meth:`feseg.fluctuations.Fluctuations.smoothed_error`), in the box by
+        their filter (:meth:`feseg.physics.fluctuations.Fluctuations.smoothed_error`), in the box by
         its x-mean (:meth:`controlled_species_error`), and the in-plane
         term is off: the velocity answers each kick at once, a jump the steps need not
         follow (they land on the kicks, every ``fluctuations.interval``)."""
@@ -269,8 +272,8 @@ class CrossSectionModel(SteppedModelMixin):
 
     def begin_attempt(self, hist: object) -> None:
         """Before each step attempt: the entropy viscosity from the last two accepted states
-        (:mod:`feseg.entropy_viscosity`), the sharpening speed from the last one
-        (:mod:`feseg.interface_sharpening`); nothing without them."""
+        (:mod:`feseg.physics.entropy_viscosity`), the sharpening speed from the last one
+        (:mod:`feseg.physics.interface_sharpening`); nothing without them."""
         if self.sharpening is not None:
             self.sharpening.update(hist.states[0].x)
         if self.ev is None:
@@ -331,7 +334,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.h = h
 
     def set_initial_state(self, cfg: Config) -> float:
-        """u_x at rest, Bagnold or from a CSV (:func:`feseg.initial.initial_velocity`),
+        """u_x at rest, Bagnold or from a CSV (:func:`feseg.models.initial.initial_velocity`),
         lithostatic p, f_i(y - eta(z)) with the perturbation eta; returns the initial layer
         height."""
         h = initial.initial_height(cfg)

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 # scipy (optimize ~0.3 s, special ~0.06 s of import) is imported inside the few functions that
-# use it: a model run imports this module (feseg.initial) but rarely calls them.
+# use it: a model run imports this module (feseg.models.initial) but rarely calls them.
 
 __all__ = [
     "RHO_LIGHT",

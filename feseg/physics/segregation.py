@@ -81,8 +81,9 @@ def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: Any = 0.0)
     viscous continuum) no longer applies: within about one grain layer of the surface, 1/eta
     grows like (h - y)^(-1/2), and in the unresolved top cell the Galerkin solution drives the
     top node below f = 0. The floor (``segregation.pressure_floor``; default ``auto``, the
-    weight of the top two node intervals, see :func:`feseg.chute.segregation_pressure_floor`)
-    bounds 1/eta there and changes P_s by < 1.5 % where P > 2 P_floor.
+    weight of the top two node intervals, see
+    :func:`feseg.physics.closures.segregation_pressure_floor`) bounds 1/eta there and changes P_s by
+    < 1.5 % where P > 2 P_floor.
     """
     if not (isinstance(floor, (int, float)) and floor == 0):
         pressure = (pressure**4 + floor**4) ** 0.25

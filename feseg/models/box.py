@@ -1,12 +1,12 @@
 """The 3D periodic box of the chute: x downslope (periodic, length L), y normal to the base
 (0 <= y <= h(t)), z cross-slope (periodic, width W, or free-slip walls): the paper's DEM box.
 
-This is :class:`feseg.cross_section.CrossSectionModel` on a hexahedral mesh spanning
+This is :class:`feseg.models.section.CrossSectionModel` on a hexahedral mesh spanning
 (x, y, z): the same mixed space (u Q2 with its three components, p Q1, f_1..f_{N-1} Q2), the
-same closures and weak form (:mod:`feseg.mixture_flow`, now with x-derivatives), the same
+same closures and weak form (:mod:`feseg.physics.mixture`, now with x-derivatives), the same
 boundary conditions (no slip at the base, a free-slip lid whose mean pressure is the gauge) and
 the same stepper. Only the mesh, the periodic directions (x always, z with periodic sides; the
-edges where both meet map straight to the (lo, lo) corner line, :mod:`feseg.periodic`), the
+edges where both meet map straight to the (lo, lo) corner line, :mod:`feseg.fem.periodic`), the
 initial interface displacement eta(x, z) and two diagnostics are new:
 
     ke_kx0 = rho/2 int |<u_p>_x|^2 dV,   ke_kx_nonzero = rho/2 int |u_p - <u_p>_x|^2 dV,
@@ -30,11 +30,11 @@ import numpy as np
 import ufl
 from dolfinx import fem, la, mesh
 
-from feseg import initial
-from feseg.chute import grade_towards_surface
-from feseg.cross_section import PLANE_FLOOR, CrossSectionModel
-from feseg.mixture_flow import GranularMixture, Mixture
+from feseg.models import initial
+from feseg.models.base import grade_towards_surface
+from feseg.models.section import PLANE_FLOOR, CrossSectionModel
 from feseg.params import Config
+from feseg.physics.mixture import GranularMixture, Mixture
 
 MESH_AXES = ("x", "y", "z")
 
@@ -44,7 +44,7 @@ __all__ = ["BoxModel", "box_mesh", "cells_x"]
 def box_mesh(comm: MPI.Comm, n: tuple[int, int, int], length: float, h: float, width: float,
              grading: float) -> mesh.Mesh:
     """Hexahedra on [0, L] x [0, h] x [0, W] (coordinates (x, y, z)), graded toward the surface
-    in y with the map of :func:`feseg.chute.interval_mesh`."""
+    in y with the map of :func:`feseg.models.column.interval_mesh`."""
     msh = mesh.create_box(comm, [np.zeros(3), np.array([length, h, width])], list(n),
                           mesh.CellType.hexahedron, ghost_mode=mesh.GhostMode.shared_facet)
     grade_towards_surface(msh, 1, h, grading)
@@ -67,7 +67,7 @@ class BoxModel(CrossSectionModel):
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
                  prefix: str = "feseg_box_", source=None,
                  physics: Callable[..., Mixture] = GranularMixture):
-        """As :class:`~feseg.cross_section.CrossSectionModel`, on ``domain.length`` x h x
+        """As :class:`~feseg.models.section.CrossSectionModel`, on ``domain.length`` x h x
         ``domain.width`` with ``numerics.cells_x`` x ``cells`` x ``cells_z`` hexahedra."""
         self.length = cfg["domain.length"]
         self.nx = cells_x(cfg)
@@ -78,9 +78,9 @@ class BoxModel(CrossSectionModel):
     # ------------------------------------------------------------------ geometry
     def _make_mesh(self, nu: dict) -> mesh.Mesh:
         """The hexahedral box of :func:`box_mesh`, or (``numerics.mesh = "gmsh"``) the same
-        built by gmsh (:func:`feseg.gmsh_mesh.box`)."""
+        built by gmsh (:func:`feseg.fem.gmsh_mesh.box`)."""
         if nu["mesh"] == "gmsh":
-            from feseg import gmsh_mesh
+            from feseg.fem import gmsh_mesh
 
             return gmsh_mesh.box(self.comm, self.nx, nu["cells"], self.nz, self.length,
                                  self.h_ref, self.width, nu["surface_grading"])[0]
@@ -101,7 +101,7 @@ class BoxModel(CrossSectionModel):
         return {0: (0.0, self.length), self.iz: (0.0, self.width)}
 
     def interface_displacement(self, x: np.ndarray) -> np.ndarray:
-        """eta(x, z) (:func:`feseg.initial.interface_displacement_xz`)."""
+        """eta(x, z) (:func:`feseg.models.initial.interface_displacement_xz`)."""
         return initial.interface_displacement_xz(self.cfg, x[0], x[self.iz])
 
     def _snapshot_nodes(self, X: np.ndarray) -> np.ndarray:

@@ -1,15 +1,15 @@
 """Dispersion curves sigma(lambda) of the 1D column's states: ``feseg stability``.
 
 The base states are the 1D (column) run of the configuration (a cross-section config is run as
-its column) at the requested times; for each, :class:`feseg.linear_stability.FourierStability`
-gives the rightmost growth rate sigma at every cross-slope wavelength lambda = 2 pi / k_z of the
-scan and every downslope wavenumber k_x (``--kx``, default 0: the cross-slope modes; oblique
-modes e^{i(k_x x + k_z z)} otherwise, docs/oblique-modes.md), and the most unstable wavelength
-lambda_max and sigma_max are refined by a parabola in ln(lambda) through the three best points.
-Files: ``dispersion.csv`` (t, h, wavelength, k, sigma, sigma_imag, kx; k = k_z, sigma = Re,
-sigma_imag = Im of the rightmost eigenvalue, c = -sigma_imag / kx the phase speed),
-``most_unstable.csv`` (t, h, lambda_max, sigma_max, e_folding_time, kx) and ``dispersion.png``;
-the base run's own outputs in ``base/``.
+its column) at the requested times; for each,
+:class:`feseg.analysis.linear_stability.FourierStability` gives the rightmost growth rate sigma at
+every cross-slope wavelength lambda = 2 pi / k_z of the scan and every downslope wavenumber k_x
+(``--kx``, default 0: the cross-slope modes; oblique modes e^{i(k_x x + k_z z)} otherwise,
+docs/oblique-modes.md), and the most unstable wavelength lambda_max and sigma_max are refined by a
+parabola in ln(lambda) through the three best points. Files: ``dispersion.csv`` (t, h, wavelength,
+k, sigma, sigma_imag, kx; k = k_z, sigma = Re, sigma_imag = Im of the rightmost eigenvalue, c =
+-sigma_imag / kx the phase speed), ``most_unstable.csv`` (t, h, lambda_max, sigma_max,
+e_folding_time, kx) and ``dispersion.png``; the base run's own outputs in ``base/``.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from mpi4py import MPI
 import numpy as np
 import ufl
 
-from feseg.linear_stability import FourierStability
+from feseg.analysis.linear_stability import FourierStability
 from feseg.params import Config, load_config
 
 
@@ -58,7 +58,7 @@ def column_config(cfg: Config, t_end: float) -> Config:
 
 
 def set_base_from_column(stab: FourierStability, model) -> None:
-    """Base (u_x, 0, 0; p = P; f) from a :class:`feseg.chute.ChuteModel` state ``model.w``
+    """Base (u_x, 0, 0; p = P; f) from a :class:`feseg.models.column.ChuteModel` state ``model.w``
     (the stability problem lives on the column's mesh)."""
     cl = model.closures(model.w)
     parts = ufl.split(model.w)
@@ -185,7 +185,7 @@ def write(res: Scan, outdir: Path) -> None:
 def plot(res: Scan, path: Path) -> None:
     """sigma against lambda, one curve per base time, the maxima marked; with several k_x,
     one panel per base time and one curve per k_x."""
-    from feseg.plotting import DPI, _pyplot, time_colours
+    from feseg.io.plotting import DPI, _pyplot, time_colours
 
     plt = _pyplot()
     if res.kx.size > 1:
@@ -291,7 +291,7 @@ def column_evolution(cfg: Config, t_end: float, dt_max: float | None = None,
 
     Returns (model, states); the model's mesh is the one the states live on (its height is
     that of the last state)."""
-    from feseg.chute import ChuteModel
+    from feseg.models.column import ChuteModel
     from feseg.run import simulate
 
     states: list[ColumnState] = []
@@ -322,7 +322,7 @@ def state_at(states: Sequence[ColumnState], t: float) -> tuple[np.ndarray, float
     """(x, h) at time t on the integrator's polynomial: for t in [t_i, t_{i+1}] the quadratic
     x(t) = sum_j l_j(t) x_j through t_{i+1}, t_i, t_{i-1} (linear on the first step), the
     interpolant the recorder uses for the outputs."""
-    from feseg.timestepping import lagrange_weights
+    from feseg.stepping.timestepping import lagrange_weights
 
     ts = np.array([s.t for s in states])
     if t <= ts[0] + 1e-12:

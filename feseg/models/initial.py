@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from feseg import analytic, rheology
 from feseg.params import INITIAL_KINDS as KINDS
 from feseg.params import Config, ConfigError
+from feseg.physics import rheology
+from feseg.reference import analytic
 
 
 def _sigmoid(z: np.ndarray, w: float) -> np.ndarray:

@@ -1,0 +1,2 @@
+"""Finite-element plumbing without physics: periodic constraints, linear and Newton solver
+options, gmsh meshes."""

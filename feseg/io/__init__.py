@@ -1,0 +1,1 @@
+"""Files and pictures: XDMF/HDF5/CSV writers and readers, figures, time-series helpers."""

@@ -1,0 +1,122 @@
+"""What every model shares: the stepper interface on top of a model's spaces (error norm,
+bounds, layer height, the Newton solve with its fresh-Jacobian retry, gathers) and the grading
+of its mesh towards the surface."""
+
+from __future__ import annotations
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import numpy as np
+from dolfinx import mesh
+
+from feseg.physics.closures import illposed_indicator
+
+
+class SteppedModelMixin:
+    """What every model shares: the stepper interface (:class:`feseg.stepping.stepper.SteppedModel`)
+    on top of ``comm``, ``cfg``, ``N``, ``idx_u``, ``idx_f``, ``I_window`` and a
+    ``mean_packing_fraction(state)``."""
+
+    def illposed_indicator(self, I: object) -> object:
+        """:func:`illposed_indicator` of this model's law."""
+        return illposed_indicator(I, self.I_window, self.cfg["rheology.regularisation"])
+
+    def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
+        """Interpolate the expressions ``self._exprs`` (all, or ``fields``) into ``funcs`` and
+        gather their owned values on rank 0: {name: [array per rank]} there, None elsewhere."""
+        data = {}
+        for n, e in self._exprs.items():
+            if fields is not None and n not in fields:
+                continue
+            fn = funcs[n]
+            fn.interpolate(e)
+            data[n] = self.gather_owned(fn.x.array[: self._n_owned])
+        return data if self.comm.rank == 0 else None
+
+    def gather_owned(self, values: np.ndarray) -> list[np.ndarray] | None:
+        """[copy of ``values`` of each rank] on rank 0, None elsewhere (collective); on one
+        rank no MPI call (a pickled ``comm.gather`` costs ~50 us even there)."""
+        if self.comm.size == 1:
+            return [values.copy()]
+        return self.comm.gather(values.copy(), root=0)
+
+    def implied_height(self, state: np.ndarray) -> float:
+        """h = h_min phi_max / mean(phi) of ``state`` on the current grid (collective)."""
+        phi = self.mean_packing_fraction(state)
+        return self.cfg["chute.h_min"] * self.cfg["rheology.phi_max"] / phi
+
+    def is_finite(self, state: np.ndarray) -> bool:
+        """Every dof finite on every rank (collective)."""
+        return self.comm.allreduce(bool(np.all(np.isfinite(state))), op=MPI.LAND)
+
+    def bounds(self, state: np.ndarray) -> tuple[float, float] | None:
+        """(min, max) over all ranks of every f_i (f_N = 1 - sum included); None for N = 1."""
+        if self.N == 1:
+            return None
+        fv = self.species_values(state)
+        lo = self.comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
+        hi = self.comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
+        return float(lo), float(hi)
+
+    def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
+        """max(|e_v|_inf / (v_rtol max(|v|_inf, 1e-2)), |e_f|_inf / f_atol) over all ranks."""
+        nu = self.cfg.sections["numerics"]
+        ev = np.abs(e[self.idx_u]).max(initial=0.0)
+        vmax = np.abs(new[self.idx_u]).max(initial=0.0)
+        ef = np.abs(e[self.idx_f]).max(initial=0.0) if self.idx_f is not None else 0.0
+        loc, glob = np.array([ev, vmax, ef], dtype=float), np.empty(3)
+        self.comm.Allreduce(loc, glob, op=MPI.MAX)
+        ev, vmax, ef = glob
+        return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
+
+    #: the grains' stochastic species flux (:mod:`feseg.physics.fluctuations`); None: deterministic
+    fluctuations = None
+
+    #: retry a failed lagged-Jacobian solve with fresh Jacobians (see :meth:`solve`)
+    retry_with_fresh_jacobian = True
+
+    def solve(self) -> tuple[int, int, int]:
+        """One Newton solve from the current ``w``; (reason, Newton its, linear its).
+
+        With ``numerics.jacobian_lag`` > 1 a failed solve is retried once from the same start
+        with a fresh Jacobian at every iteration: the stale factorisation a chord method keeps
+        (across steps, with ``jacobian_lag_persists``) can fail where Newton converges, and it
+        would fail again at every smaller dt (seen in the ternary cross-section at t = 339,
+        docs/model-2d.md). The iteration counts include both solves."""
+        lag = self.cfg["numerics.jacobian_lag"]
+        x0 = self.w.x.array.copy() if lag > 1 and self.retry_with_fresh_jacobian else None
+        self.problem.solve()
+        s = self.snes
+        reason, its, lits = (s.getConvergedReason(), s.getIterationNumber(),
+                             s.getLinearSolveIterations())
+        if reason < 0 and x0 is not None:
+            self.w.x.array[:] = x0
+            opts, key = PETSc.Options(), f"{s.getOptionsPrefix() or ''}snes_lag_jacobian"
+            opts[key] = 1
+            s.setFromOptions()
+            try:
+                self.problem.solve()
+            finally:
+                opts[key] = lag
+                s.setFromOptions()
+            self.fresh_jacobian_retries = getattr(self, "fresh_jacobian_retries", 0) + 1
+            reason = s.getConvergedReason()
+            its += s.getIterationNumber()
+            lits += s.getLinearSolveIterations()
+        return reason, its, lits
+
+    def species_values(self, arr: np.ndarray) -> np.ndarray:
+        """Nodal values of all N species, shape (n_nodes, N), from a state array."""
+        if self.N == 1:
+            return np.ones((1, 1))
+        fu = arr[self.idx_f].reshape(-1, self.N - 1)
+        return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
+
+
+def grade_towards_surface(msh: mesh.Mesh, axis: int, h: float, grading: float) -> None:
+    """Move the nodes of a mesh on 0 <= x[axis] <= h by y = h [(1 - g) xi + g (1 - (1 - xi)^2)],
+    xi = x[axis] / h (nothing for g = 0): the grading of every model's mesh."""
+    if grading > 0:
+        xi = msh.geometry.x[:, axis] / h
+        msh.geometry.x[:, axis] = h * ((1 - grading) * xi + grading * (1 - (1 - xi) ** 2))
