@@ -33,6 +33,7 @@ JIT time is reported apart (the ``compile`` column).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import time
 import tomllib
@@ -245,17 +246,18 @@ def picard_matrix(m, state) -> PETSc.Mat:
     w_e.x.array[:] = state
     cl, ce = m.closures(m.w), m.closures(w_e)
     k = m.physics.par
-    a = rheology.anisotropy(ce["I"], m.cfg["rheology.anisotropy"], k["a_constant"])
+    a = rheology.anisotropy(ce.I, m.cfg["rheology.anisotropy"], k["a_constant"])
     beta = a * k["tan"] / (1.0 - a * k["tan"])
-    tau = 2.0 * ce["mu"] * ce["P"] / ce["gdot"] * cl["D"]
-    clp = dict(cl, sigma=cauchy_stress(cl["p"], tau, beta, ufl.as_vector([0.0, 1.0, 0.0])))
+    tau = 2.0 * ce.mu * ce.P / ce.gdot * cl.D
+    e_y = ufl.as_vector([0.0, 1.0, 0.0])
+    clp = dataclasses.replace(cl, stress=cauchy_stress(cl.p, tau, beta, e_y))
     n_, nm1 = ufl.split(m.w_n), ufl.split(m.w_nm1)
     a0, a1, a2 = m.alpha
     w_u, q, *rest = ufl.TestFunctions(m.W)
     w_f = [rest[0][i] for i in range(m.N - 1)]
     tests = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
-    u_t = a0 * cl["u"] + a1 * n_[0] + a2 * nm1[0]
-    f_t = [a0 * cl["f"][i] + a1 * n_[2][i] + a2 * nm1[2][i] for i in range(m.N - 1)]
+    u_t = a0 * cl.u + a1 * n_[0] + a2 * nm1[0]
+    f_t = [a0 * cl.f[i] + a1 * n_[2][i] + a2 * nm1[2][i] for i in range(m.N - 1)]
     F = m.physics.residual(clp, u_t, f_t, tests, m.dx, supg_rate=2.0 * a0 if m.stabilised
                            else None, cell_size=ufl.CellDiameter(m.msh) / m.k)
     t0 = time.perf_counter()

@@ -267,9 +267,9 @@ def peclet_max(overrides: dict) -> float:
     m = CrossSectionModel(cfg, MPI.COMM_SELF, prefix="s2d_pe_")
     m.set_initial_state(cfg)
     cl = m.closures(m.w)
-    a = cl["u_plane"] + cl["speeds"][0] * m.physics.e_n
+    a = cl.u_plane + cl.speeds[0] * m.physics.e_n
     h = ufl.CellDiameter(m.msh) / m.k
-    pe = ufl.sqrt(ufl.dot(a, a)) * h / (2.0 * cl["D_f"])
+    pe = ufl.sqrt(ufl.dot(a, a)) * h / (2.0 * cl.D_f)
     V = fem.functionspace(m.msh, ("DG", 0))
     fn = fem.Function(V)
     fn.interpolate(fem.Expression(pe, V.element.interpolation_points))

@@ -58,10 +58,10 @@ def source(model, tests):
     cl = model.closures_of(ue, pe, [])
     w_u, q = tests[0], tests[1]
     grad_w = kinematics.velocity_gradient(w_u, MESH_AXES, VELOCITY_AXES)
-    acc = convective_acceleration(cl["L"], cl["u"])
-    R = momentum_residual(cl["rho_b"], acc, model.physics.gravity(), w_u, cl["sigma"], grad_w,
+    acc = convective_acceleration(cl.L, cl.u)
+    R = momentum_residual(cl.rho_b, acc, model.physics.gravity(), w_u, cl.stress, grad_w,
                           model.dx)
-    return -(R + continuity_residual(cl["L"], q, model.dx))
+    return -(R + continuity_residual(cl.L, q, model.dx))
 
 
 def _config(n: int):

@@ -110,10 +110,10 @@ def evaluate(model, pts: np.ndarray) -> tuple[dict, dict]:
     coord = {a: X[i] for i, a in enumerate(axes)}
     u, p, f1 = fields(coord.get("x", 0.0), coord["y"], coord["z"])
     cl = model.closures_of(ufl.as_vector(u), p, [f1])
-    exprs = {k: cl[k] for k in ("L", "D", "gdot", "P", "I", "mu", "phi", "rho_mix", "rho_b",
-                                "tau", "sigma", "D_f", "u_plane")}
-    exprs.update(speed_1=cl["speeds"][0], flux_1=cl["fluxes"][0], f_1=cl["f"][0],
-                 f_2=cl["f"][1], Lu=cl["L"] * cl["u"])
+    exprs = {k: getattr(cl, k) for k in ("L", "D", "gdot", "P", "I", "mu", "phi", "rho_mix",
+                                         "rho_b", "tau", "D_f", "u_plane")}
+    exprs.update(sigma=cl.stress, speed_1=cl.speeds[0], flux_1=cl.fluxes[0], f_1=cl.f[0],
+                 f_2=cl.f[1], Lu=cl.L * cl.u)
     flat, shapes = [], {}
     for k, e in exprs.items():
         e = ufl.as_ufl(e)

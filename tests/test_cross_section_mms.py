@@ -73,9 +73,9 @@ def exact_residual(model, tests, dx):
     w_u, q = tests[0], tests[1]
     g = ufl.as_vector([model.par["sin"], -model.par["cos"], 0.0])
     grad_w = kinematics.velocity_gradient(w_u, MESH_AXES, VELOCITY_AXES)
-    acc = convective_acceleration(cl["L"], cl["u"])
-    R = momentum_residual(cl["rho_b"], acc, g, w_u, cl["sigma"], grad_w, dx)
-    return R + continuity_residual(cl["L"], q, dx)
+    acc = convective_acceleration(cl.L, cl.u)
+    R = momentum_residual(cl.rho_b, acc, g, w_u, cl.stress, grad_w, dx)
+    return R + continuity_residual(cl.L, q, dx)
 
 
 def source(model, tests):
@@ -111,7 +111,7 @@ def solve_mms(comm: MPI.Comm, n: int, tag: str) -> dict:
     dxq = ufl.dx(domain=model.msh, metadata={"quadrature_degree": 10})
     err = lambda a, b: float(np.sqrt(comm.allreduce(
         fem.assemble_scalar(fem.form(ufl.inner(a - b, a - b) * dxq)), op=MPI.SUM)))
-    I_e = _nodal(model, model.closures_of(ue, pe, [])["I"])
+    I_e = _nodal(model, model.closures_of(ue, pe, []).I)
     I_min, I_max = comm.allreduce(I_e.min(), op=MPI.MIN), comm.allreduce(I_e.max(), op=MPI.MAX)
     return {"reason": reason, "its": its, "eu": err(uh, ue), "ep": err(ph, pe),
             "lam": model.problem.multiplier, "I": (I_min, I_max)}
@@ -171,14 +171,14 @@ def test_weak_source_contains_the_lid_traction():
     w, q = tests[0], tests[1]
     ue, pe = exact(model.msh)
     cl = model.closures_of(ue, pe, [])
-    sig = cl["sigma"]
+    sig = cl.stress
     gs = ufl.grad(sig)  # (3, 3, 2): mesh axes (y, z) are velocity axes 1, 2
     div_sig = ufl.as_vector([gs[a, 1, 0] + gs[a, 2, 1] for a in range(3)])
     g = ufl.as_vector([model.par["sin"], -model.par["cos"], 0.0])
     dx = ufl.dx(domain=model.msh, metadata={"quadrature_degree": 12})
     e_y = ufl.as_vector([0.0, 1.0, 0.0])
-    interior = ufl.inner(cl["rho_b"] * (convective_acceleration(cl["L"], ue) - g) - div_sig,
-                         w) * dx - q * ufl.tr(cl["L"]) * dx
+    interior = ufl.inner(cl.rho_b * (convective_acceleration(cl.L, ue) - g) - div_sig,
+                         w) * dx - q * ufl.tr(cl.L) * dx
     lid = ufl.inner(ufl.dot(sig, e_y), w) * model.ds_top
     pm = model.pm
     keep = np.setdiff1d(np.arange(pm.n_local), pm.bc_rows(model.bcs))

@@ -47,7 +47,7 @@ def _old_scalars(model) -> tuple[np.ndarray, float]:
 def _old_fields(model) -> dict[str, np.ndarray]:
     """Each profile field interpolated on its own (every local dof)."""
     cl = model.closures(model.w_tmp)
-    fields = {"v_x": cl.u[0], "P": cl.P, "tau": cl.tau_xy, "I": cl.I, "phi": cl.phi,
+    fields = {"v_x": cl.u[0], "P": cl.p, "tau": cl.tau[0, 1], "I": cl.I, "phi": cl.phi,
               "rho_mix": cl.rho_mix}
     for name, fi in zip(model.cfg.names, cl.f, strict=True):
         fields[f"f_{name}"] = fi

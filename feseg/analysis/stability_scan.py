@@ -63,7 +63,7 @@ def set_base_from_column(stab: FourierStability, model) -> None:
     cl = model.closures(model.w)
     parts = ufl.split(model.w)
     f = parts[1] if model.N > 1 else None
-    stab.set_base(parts[0][0], cl.P, f)
+    stab.set_base(parts[0][0], cl.p, f)
 
 
 def rightmost(stab: FourierStability, wavelength: float, target: float, nev: int = 8) -> complex:

@@ -131,7 +131,7 @@ class BoxModel(CrossSectionModel):
         """The section's diagnostics plus the mean bulk density and the k_x split."""
         super()._build_diagnostics()
         self._keys.append("rho_b")
-        self._scalar_forms.append(fem.form(self._cl_out["rho_b"] * self.dx))
+        self._scalar_forms.append(fem.form(self._cl_out.rho_b * self.dx))
         self._build_line_sums()
 
     def _build_species_lines(self) -> None:

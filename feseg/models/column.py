@@ -44,14 +44,8 @@ from feseg.fem.newton import newton_options
 from feseg.models import initial
 from feseg.models.base import SteppedModelMixin, grade_towards_surface
 from feseg.params import Config
-from feseg.physics import kinematics, rheology, segregation
-from feseg.physics.closures import (
-    Closures,
-    friction,
-    model_constants,
-    segregation_pressure_floor,
-)
-from feseg.physics.forms import lithostatic_residual, momentum_residual, species_residual
+from feseg.physics.closures import Closures, segregation_pressure_floor
+from feseg.physics.mixture import GranularMixture, Tests, mesh_jet
 
 MESH_AXES = ("y",)
 VELOCITY_AXES = ("x",)
@@ -118,7 +112,6 @@ class ChuteModel(SteppedModelMixin):
         self.w_nm1 = fem.Function(self.W)  # u_{n-1}
         self.w_tmp = fem.Function(self.W)  # interpolated states for output
         # BDF weights: du/dt = a0 u + a1 u_n + a2 u_{n-1}
-        self.one = fem.Constant(self.msh, PETSc.ScalarType(1.0))  # f of a single species
         self.alpha = [fem.Constant(self.msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0)]
 
         # index maps of the sub-fields into the local (owned + ghost) array
@@ -128,36 +121,19 @@ class ChuteModel(SteppedModelMixin):
         self.theta = cfg.theta
         self.tan = math.tan(self.theta)
         self.pressure_floor = segregation_pressure_floor(cfg)
-        self.par, self.mass_c, self.I_window = model_constants(self.msh, cfg)
+        # the closures and the weak form of every model, on the column's axes
+        self.physics = GranularMixture(self.msh, cfg, MESH_AXES, VELOCITY_AXES)
+        self.par, self.mass_c = self.physics.par, self.physics.mass_c
+        self.I_window, self.one = self.physics.I_window, self.physics.one
 
-        cl = self.closures(self.w)
-        cl_n, cl_nm1 = self.closures(self.w_n, light=True), self.closures(self.w_nm1, light=True)
-        tests = ufl.TestFunctions(self.W)
         dx = ufl.Measure("dx", domain=self.msh, metadata={
             "quadrature_degree": self.cfg["numerics.quadrature_degree"] or 3 * k + 2})
-        a0, a1, a2 = self.alpha
-        g3 = (self.par["sin"], -self.par["cos"], 0.0)
-        gravity_u = ufl.as_vector([g3[kinematics.AXES.index(a)] for a in VELOCITY_AXES])
-        normal_up = ufl.as_vector([1.0])  # e_y in the mesh axes
-        w_u = tests[0]
-        u_t = a0 * cl.u + a1 * cl_n.u + a2 * cl_nm1.u
-        grad_w = kinematics.velocity_gradient(w_u, MESH_AXES, VELOCITY_AXES)
-        F = momentum_residual(cl.rho_b, u_t, gravity_u, w_u, cl.tau, grad_w, dx)
-        if self.N > 1:
-            w_f = tests[1]
-            for i in range(self.N - 1):
-                f_t = a0 * cl.f[i] + a1 * cl_n.f[i] + a2 * cl_nm1.f[i]
-                # the mixture velocity (u_x,) has no component in the mesh plane (y)
-                F += species_residual(f_t, cl.f[i], w_f[i], cl.fluxes[i], None, dx)
-        q = tests[-1]
-        weight = cl.rho_b * self.par["cos"]
-        F += lithostatic_residual(cl.sigma, q, weight, normal_up, dx)
-        self.F = F
+        self.F = self._residual(dx)
 
         self.bcs = self._boundary_conditions()
         self.prefix = prefix
         self.problem = dolfinx.fem.petsc.NonlinearProblem(
-            F, self.w, bcs=self.bcs, petsc_options_prefix=prefix,
+            self.F, self.w, bcs=self.bcs, petsc_options_prefix=prefix,
             petsc_options=newton_options(nu, comm, saddle_point=False))
         self.snes = self.problem.solver
         self._build_diagnostics(dx)
@@ -205,40 +181,31 @@ class ChuteModel(SteppedModelMixin):
                 fem.dirichletbc(fem.Function(Vs), dofs_s, sub_s)]
 
     # ------------------------------------------------------------------ closures
-    def closures(self, w: fem.Function, light: bool = False) -> Closures:
-        """Every derived field of the state ``w`` (see the module docstring)."""
-        kind = self.cfg["rheology.anisotropy"]
-        k = self.par
+    def fields(self, w: fem.Function) -> tuple[object, list, object]:
+        """(u, [f_1..f_{N-1}], sigma_yy) of a state as UFL expressions."""
         parts = ufl.split(w)
-        u, sigma = parts[0], parts[-1]
-        if self.N > 1:
-            fu = [parts[1][i] for i in range(self.N - 1)]
-            f = [*fu, 1.0 - sum(fu)]
-        else:
-            f = [self.one]
-        if light:
-            return Closures(u, f, *([None] * 13))
-        L = kinematics.velocity_gradient(u, MESH_AXES, VELOCITY_AXES)
-        D = kinematics.strain_rate(L)
-        gdot = kinematics.shear_rate(D, k["shear_rate_eps"])
-        rho_mix = segregation.mixture_density(f, self.mass_c)
-        P = rheology.pressure_from_normal_stress(
-            sigma, gdot, rho_mix, k["tan"], kind, k["a_constant"], k["pressure_min"])
-        P_eff = rheology.smooth_max(P, k["pressure_min"])
-        I = rheology.inertial_number(gdot, P_eff, rho_mix)
-        mu = friction(I, k, self.cfg)
-        phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
-        a = rheology.anisotropy(I, kind, k["a_constant"])
-        tau = 2.0 * mu * P_eff / gdot * D
-        inv_eta = segregation.inverse_viscosity(gdot, mu, P_eff, k["pressure_floor"])
-        normal_up = ufl.as_vector([1.0])
-        Dif = segregation.diffusivity(gdot, k["b"])
-        fluxes = []
-        for i in range(self.N - 1):
-            seg = segregation.segregation_flux(i, f, self.mass_c, inv_eta, k["cos"], k["c"])
-            fluxes.append(segregation.species_flux(seg, Dif, normal_up, ufl.grad(f[i])))
-        return Closures(u, f, P, gdot, I, mu, phi, a, rho_mix, phi * rho_mix, tau, tau[0, 1],
-                        sigma, inv_eta, fluxes)
+        fu = [parts[1][i] for i in range(self.N - 1)] if self.N > 1 else []
+        return parts[0], fu, parts[-1]
+
+    def closures(self, w: fem.Function) -> Closures:
+        """Every derived field of the state ``w`` (see the module docstring), composed by
+        :meth:`feseg.physics.mixture.Mixture.closures` as in every model."""
+        u, fu, sigma_yy = self.fields(w)
+        return self.physics.closures(mesh_jet(u, None, fu, sigma_yy=sigma_yy))
+
+    def _residual(self, dx: ufl.Measure) -> ufl.Form:
+        """The BDF step's residual (:meth:`feseg.physics.mixture.Mixture.residual`: momentum
+        of u_x, species, and the lithostatic sigma_yy)."""
+        cl = self.closures(self.w)
+        (u_n, f_n, _), (u_nm1, f_nm1, _) = self.fields(self.w_n), self.fields(self.w_nm1)
+        a0, a1, a2 = self.alpha
+        tests = ufl.TestFunctions(self.W)
+        w_u, q = tests[0], tests[-1]
+        w_f = [tests[1][i] for i in range(self.N - 1)] if self.N > 1 else []
+        u_t = a0 * cl.u + a1 * u_n + a2 * u_nm1
+        f_t = [a0 * cl.f[i] + a1 * f_n[i] + a2 * f_nm1[i] for i in range(self.N - 1)]
+        tj = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
+        return self.physics.residual(cl, u_t, f_t, tj, dx)
 
     # ------------------------------------------------------------------ geometry
     def set_height(self, h: float) -> None:
@@ -263,7 +230,7 @@ class ChuteModel(SteppedModelMixin):
         self._species_keys = [(f"ycom_{n}", f"mean_f_{n}") for n in self.cfg.names]
         # vertex values of the profile fields
         self.V1 = fem.functionspace(self.msh, ("Lagrange", 1))
-        fields = {"v_x": cl.u[0], "P": cl.P, "tau": cl.tau_xy, "I": cl.I, "phi": cl.phi,
+        fields = {"v_x": cl.u[0], "P": cl.p, "tau": cl.tau[0, 1], "I": cl.I, "phi": cl.phi,
                   "rho_mix": cl.rho_mix}
         for name, fi in zip(self.cfg.names, cl.f, strict=True):
             fields[f"f_{name}"] = fi

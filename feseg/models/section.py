@@ -50,6 +50,7 @@ from feseg.models import initial
 from feseg.models.base import SteppedModelMixin, grade_towards_surface
 from feseg.params import Config
 from feseg.physics import rheology
+from feseg.physics.closures import Closures
 from feseg.physics.entropy_viscosity import EntropyViscosity
 from feseg.physics.fluctuations import Fluctuations
 from feseg.physics.interface_sharpening import InterfaceSharpening
@@ -185,13 +186,13 @@ class CrossSectionModel(SteppedModelMixin):
         return initial.interface_displacement(self.cfg, x[self.iz])
 
     # ------------------------------------------------------------------ physics
-    def closures(self, w: fem.Function) -> dict:
+    def closures(self, w: fem.Function) -> Closures:
         """Every derived field of ``w`` (see the module docstring) as UFL expressions."""
         parts = ufl.split(w)
         fu = [parts[2][i] for i in range(self.N - 1)] if self.N > 1 else []
         return self.closures_of(parts[0], parts[1], fu)
 
-    def closures_of(self, u: object, p: object, fu: list) -> dict:
+    def closures_of(self, u: object, p: object, fu: list) -> Closures:
         """The closures of given fields u (3-vector), p and f_1..f_{N-1} (UFL expressions of
         the state, or of SpatialCoordinate for a manufactured solution)."""
         return self.physics.closures(mesh_jet(u, p, fu))
@@ -205,30 +206,30 @@ class CrossSectionModel(SteppedModelMixin):
         w_u, q, *rest = ufl.TestFunctions(self.W)
         w_f = [rest[0][i] for i in range(self.N - 1)] if self.N > 1 else []
         tests = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
-        u_t = a0 * cl["u"] + a1 * parts_n[0] + a2 * parts_nm1[0]
-        f_t = [a0 * cl["f"][i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
+        u_t = a0 * cl.u + a1 * parts_n[0] + a2 * parts_nm1[0]
+        f_t = [a0 * cl.f[i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
                for i in range(self.N - 1)]
         h = ufl.CellDiameter(self.msh) / self.k
         rate = 2.0 * a0 if self.stabilised else None
         F = self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
-        grad_f = [ufl.grad(fi) for fi in cl["f"][: self.N - 1]]
+        grad_f = [ufl.grad(fi) for fi in cl.f[: self.N - 1]]
         if self.ev is not None:
             F += self.ev.term(grad_f, tests.grad_w_f, self.dx)
         if self.sharpening is not None:
-            F += self.sharpening.term(cl["f"][: self.N - 1], grad_f, tests.grad_w_f, self.dx)
+            F += self.sharpening.term(cl.f[: self.N - 1], grad_f, tests.grad_w_f, self.dx)
         return F
 
-    def wall_friction(self, cl: dict, w_u: object) -> object:
+    def wall_friction(self, cl: Closures, w_u: object) -> object:
         """Coulomb friction on the side walls (``domain.sides = "friction"``): the tangential
         traction -mu_w P u_t / |u_t|_delta opposes the slip, with P the effective pressure of
         the closures, mu_w = ``domain.wall_friction`` and |u_t|_delta = sqrt(u.u + delta^2),
         delta = 1e-3 (u_z = 0 there, so u_t = u):
 
             + int_walls mu_w P (u . w) / |u|_delta ds."""
-        u = cl["u"]
-        P = cl.get("P", cl["p"])
+        u = cl.u
+        P = cl.P if cl.P is not None else cl.p
         mu_w = fem.Constant(self.msh, PETSc.ScalarType(self.cfg["domain.wall_friction"]))
         slip = ufl.sqrt(ufl.dot(u, u) + 1e-6)
         return mu_w * P * ufl.dot(u, w_u) / slip * self.ds_walls
@@ -373,14 +374,14 @@ class CrossSectionModel(SteppedModelMixin):
         dx = self.dx
         X = ufl.SpatialCoordinate(self.msh)
         y, z = X[self.iy], X[self.iz]
-        up2 = cl["u"][1] ** 2 + cl["u"][2] ** 2
-        forms = {"area": 1.0 * dx, "ux": cl["u"][0] * dx, "phi": cl["phi"] * dx,
+        up2 = cl.u[1] ** 2 + cl.u[2] ** 2
+        forms = {"area": 1.0 * dx, "ux": cl.u[0] * dx, "phi": cl.phi * dx,
                  "illposed": self.physics.illposed_indicator(cl) * dx,
-                 "ke": 0.5 * cl["rho_b"] * up2 * dx, "up2": up2 * dx,
-                 "ux_top": cl["u"][0] * self.ds_top}
-        for name, fi in zip(self.cfg.names, cl["f"], strict=True):
-            forms[f"m0_{name}"] = cl["phi"] * fi * dx
-            forms[f"m1_{name}"] = y * cl["phi"] * fi * dx
+                 "ke": 0.5 * cl.rho_b * up2 * dx, "up2": up2 * dx,
+                 "ux_top": cl.u[0] * self.ds_top}
+        for name, fi in zip(self.cfg.names, cl.f, strict=True):
+            forms[f"m0_{name}"] = cl.phi * fi * dx
+            forms[f"m1_{name}"] = y * cl.phi * fi * dx
             forms[f"f_{name}"] = fi * dx
             forms[f"top_{name}"] = fi * self.ds_top
             for n in (1, 2):
@@ -393,20 +394,20 @@ class CrossSectionModel(SteppedModelMixin):
         V1v = fem.functionspace(self.msh, ("Lagrange", 1, (3,)))
         V1 = fem.functionspace(self.msh, ("Lagrange", 1))
         pts = V1.element.interpolation_points
-        xd = {"u": (V1v, cl["u"]), "p": (V1, cl["p"]), "I": (V1, cl["I"]),
-              "phi": (V1, cl["phi"])}
-        for name, fi in zip(self.cfg.names, cl["f"], strict=True):
+        xd = {"u": (V1v, cl.u), "p": (V1, cl.p), "I": (V1, cl.I),
+              "phi": (V1, cl.phi)}
+        for name, fi in zip(self.cfg.names, cl.f, strict=True):
             xd[f"f_{name}"] = (V1, fi)
         self.out_funcs = {n: fem.Function(V, name=n) for n, (V, _) in xd.items()}
         self._xdmf_exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, (_, e) in xd.items()}
 
-    def _build_profiles(self, cl: dict) -> None:
+    def _build_profiles(self, cl: Closures) -> None:
         """Width averages on the Q1 nodes: y levels, trapezoid weights in z, gathered once."""
         self.V1 = V1 = fem.functionspace(self.msh, ("Lagrange", 1))
         pts = V1.element.interpolation_points
-        fields = {"v_x": cl["u"][0], "P": cl["p"], "tau": cl["tau"][0, 1], "I": cl["I"],
-                  "phi": cl["phi"], "rho_mix": cl["rho_mix"]}
-        for name, fi in zip(self.cfg.names, cl["f"], strict=True):
+        fields = {"v_x": cl.u[0], "P": cl.p, "tau": cl.tau[0, 1], "I": cl.I,
+                  "phi": cl.phi, "rho_mix": cl.rho_mix}
+        for name, fi in zip(self.cfg.names, cl.f, strict=True):
             fields[f"f_{name}"] = fi
         self._prof_funcs = {n: fem.Function(V1) for n in fields}
         self._exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, e in fields.items()}

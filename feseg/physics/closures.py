@@ -5,7 +5,8 @@ pressure floor, and the :class:`Closures` record of one state's derived fields."
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from petsc4py import PETSc
 
@@ -18,23 +19,40 @@ from feseg.physics import rheology
 
 @dataclass
 class Closures:
-    """UFL expressions of every derived field, for one mixed Function."""
+    """UFL expressions of every derived field of one state, the same record for every model
+    (:meth:`feseg.physics.mixture.Mixture.closures` makes it). The velocity carries the
+    model's components: (u_x,) in the column, (u_x, u_y, u_z) in the section and the box.
 
-    u: object
+    Two stresses with two names: ``sigma_yy`` is the column's lithostatic normal stress, an
+    unknown (None in 2D/3D); ``stress`` is the tensor of the momentum balance (the Cauchy
+    stress -p (I + beta e_y e_y) + tau in 2D/3D, tau in the column, where the normal stresses
+    do no work on u_x and enter through sigma_yy). ``p`` is the mechanical pressure (the
+    unknown in 2D/3D, (1 - a tan theta) sigma_yy in the column), ``P`` the effective one of the
+    mu(I) law, smooth max(p, p_min)."""
+
+    u: Any
     f: list  # all N concentrations (the last is 1 - sum of the others)
-    P: object
-    shear_rate: object
-    I: object
-    mu: object
-    phi: object
-    a: object
-    rho_mix: object
-    rho_b: object
-    tau: object
-    tau_xy: object
-    sigma: object
-    inv_eta: object
-    fluxes: list  # J_i for the N-1 unknown species
+    p: Any
+    L: Any = None  # the 3x3 velocity gradient (derivatives off the mesh are zero)
+    D: Any = None
+    rho_mix: Any = None
+    u_plane: Any = None  # the velocity's components along the mesh axes (None: it has none)
+    sigma_yy: Any = None
+    gdot: Any = None
+    P: Any = None
+    I: Any = None
+    mu: Any = None
+    phi: Any = None
+    a: Any = None
+    tau: Any = None
+    stress: Any = None
+    rho_b: Any = None
+    inv_eta: Any = None
+    D_f: Any = None
+    eta: Any = None  # a Newtonian mixture's viscosity
+    fluxes: list = field(default_factory=list)  # J_i of the N - 1 unknown species
+    speeds: list = field(default_factory=list)  # their segregation speeds along e_n
+    species_velocity: list = field(default_factory=list)  # a_i = u_plane + v_i e_n
 
 
 def illposed_indicator(I: object, window: tuple[float, float], regularisation: str) -> object:

@@ -62,7 +62,7 @@ class EntropyViscosity:
         h = ufl.CellDiameter(model.msh)
         amax, rmax, ent = [], [], []
         for i in range(n):
-            a = cl["species_velocity"][i]
+            a = cl.species_velocity[i]
             E_n = 0.5 * (pn[2][i] - 0.5) ** 2
             E_m = 0.5 * (pm[2][i] - 0.5) ** 2
             R = (E_n - E_m) * self.inv_dt + (fs[i] - 0.5) * ufl.dot(a, ufl.grad(fs[i]))

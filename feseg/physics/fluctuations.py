@@ -194,11 +194,11 @@ class Fluctuations:
         """sum_i int dJ_i . grad v_i dx, dJ_i = sqrt(2 D / (n L_x)) sum_k (delta_ik - f_i)
         sqrt(f_k^+) xi_k with xi_k the stored increments (already scaled by sqrt(tau / w_q))."""
         cl = self.model.closures(self.state)
-        f = [ufl.min_value(ufl.max_value(fi, 0.0), 1.0) for fi in cl["f"]]
+        f = [ufl.min_value(ufl.max_value(fi, 0.0), 1.0) for fi in cl.f]
         # phi(I) = phi_max - beta I can drop toward 0 where I is large (under the lid in the
         # overturn): the noise of a dilute spot is not the dense model's, so n is floored
-        n = ufl.max_value(cl["phi"], PHI_FLOOR) / GRAIN_VOLUME * self.length_x
-        amp = ufl.sqrt(2.0 * ufl.max_value(cl["D_f"], 0.0) / n)
+        n = ufl.max_value(cl.phi, PHI_FLOOR) / GRAIN_VOLUME * self.length_x
+        amp = ufl.sqrt(2.0 * ufl.max_value(cl.D_f, 0.0) / n)
         root = [ufl.sqrt(fk) for fk in f]
         form = 0
         for i in range(self.N - 1):

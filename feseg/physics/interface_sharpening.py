@@ -68,7 +68,7 @@ class InterfaceSharpening:
         cl = model.closures_of(parts[0], parts[1], fu)
         pts, _ = basix.make_quadrature(model.msh.basix_cell(), 2 * model.k)
         self._speed = fem.Expression(ufl.as_vector([ufl.sqrt(ufl.dot(a, a))
-                                                    for a in cl["species_velocity"]]), pts)
+                                                    for a in cl.species_velocity]), pts)
 
     def update(self, x_n: np.ndarray) -> None:
         """Gamma = factor max |a| over the quadrature points of the accepted state x_n.
