@@ -101,9 +101,7 @@ def lu(cells: list[int]) -> None:
     for n in cells:
         m = BoxModel(_config(n, round(1.2 * n), n, 6), comm, prefix=f"bc_lu{n}_")
         m.set_initial_state(m.cfg)
-        prob = m.problem
-        Jm = prob._Jaug if prob._lam else prob._Jr
-        prob._jacobian(m.snes, prob._x, Jm, Jm)
+        Jm, _ = m.problem.linearise(m.problem.x)  # at the SNES vector as created
         ksp = PETSc.KSP().create(comm)
         ksp.setOperators(Jm)
         ksp.setType("preonly")
@@ -169,15 +167,7 @@ def newton_system(n: int, dt: float, prefix: str) -> tuple:
     m.set_initial_state(m.cfg)
     m.alpha[0].value, m.alpha[1].value = 1.0 / dt, -1.0 / dt
     m.w_n.x.array[:] = m.w.x.array
-    prob = m.problem
-    prob.pm.bc_values(prob._bcs, prob._gr, prob._u)
-    Jm, x0 = prob._Jaug, prob._x
-    prob.pm.to_reduced(m.w, prob._xr)
-    x0.array[: prob.pm.n_local] = prob._xr.array_r
-    prob._jacobian(m.snes, x0, Jm, Jm)
-    rhs = Jm.createVecLeft()
-    prob._residual(m.snes, x0, rhs)
-    rhs.scale(-1.0)
+    Jm, rhs = m.problem.linearise()
     return m, Jm, rhs
 
 
@@ -266,16 +256,7 @@ def picard_matrix(m, state) -> PETSc.Mat:
     A = fp.create_matrix(form)
     fp.assemble_matrix(A, form)
     A.assemble()
-    prob = m.problem
-    Jr = prob.pm.reduce_matrix(A)
-    Jr.zeroRowsColumns(prob._bc_rows_global, diag=1.0)
-    newton, prob._Jr = prob._Jr, Jr
-    try:
-        P = PETSc.Mat().createAIJ(prob._Jaug.getSizes(), csr=prob._bordered_csr(), comm=m.comm)
-    finally:
-        prob._Jr = newton
-    P.assemble()
-    return P
+    return m.problem.bordered(m.problem.pm.reduce_matrix(A))
 
 
 def picard(cells: list[int], dt: float) -> None:

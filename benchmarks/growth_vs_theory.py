@@ -579,9 +579,9 @@ def plot(path: Path, out: Path = RUNS) -> None:
     line sigma(t_mid)(t - t_mid) through the window's middle; (c) d ln A/dt against sigma(t),
     from rest and from the eigenmode seeded at t0 = 100 (the base evolving in both)."""
     from feseg.analysis.stability_scan import cumulative_growth
-    from feseg.io.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(14.5, 3.9))
     fig.subplots_adjust(wspace=0.3)
     cols = {20.0: "C0", 10.0: "C3"}

@@ -105,9 +105,9 @@ def main(argv: list[str] | None = None) -> None:
 
 def figure(cols: dict, res: dict, path: Path) -> None:
     """y_com(t) of the three runs."""
-    from feseg.io.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     styles = {"2d": ("-", "2D throughout"), "at500": ("--", "column from the 2D state at 500"),
               "auto": (":", "hybrid (automatic switch)")}

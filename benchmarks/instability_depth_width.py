@@ -114,9 +114,9 @@ def write_csv(path: Path, rows: list[dict], command: str) -> None:
 
 def figure(rows: list[dict], path: Path) -> None:
     """sigma_max and lambda_max / h against H."""
-    from feseg.io.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     h = np.array([r["h"] for r in rows])
     s = np.array([r["sigma_max"] for r in rows])
     lr = np.array([r["lambda_max_over_h"] for r in rows])

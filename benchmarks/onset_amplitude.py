@@ -108,9 +108,9 @@ def main(argv: list[str] | None = None) -> None:
 
 def figure(rows: list[dict], slope: float, icpt: float, path: Path) -> None:
     """t_cross against A (log axis), the fit, the seeds, the DEM window."""
-    from feseg.io.plotting import DPI, _pyplot
+    from feseg.io.plotting import DPI, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.0, 3.4))
     a = np.array([r["amplitude"] for r in rows])
     t = np.array([r["t_cross"] for r in rows])

@@ -137,7 +137,7 @@ def recorded_section_run(overrides: dict, base: dict | None = None, prefix: str 
             super().__init__(*args, **kwargs)
             models.append(self)
             Vp, _ = self.W.sub(1).collapse()
-            self._p_y_ref = Vp.tabulate_dof_coordinates()[:, 0].copy()  # at h = h_ref
+            self.p_y_ref = Vp.tabulate_dof_coordinates()[:, 0].copy()  # at h = h_ref
 
     def on_attempt(t_n: float, dt: float, a) -> None:
         if before_attempt is not None:
@@ -147,7 +147,7 @@ def recorded_section_run(overrides: dict, base: dict | None = None, prefix: str 
         if np.all(np.isfinite(arr)):
             fv = m.species_values(arr)
             p = arr[m.idx_p]
-            lid = np.isclose(m._p_y_ref, m.h_ref)
+            lid = np.isclose(m.p_y_ref, m.h_ref)
             rec = Attempt2D(t_n, dt, int(a.its), a.why, float(fv.min()), float(fv.max()),
                             float(p[lid].min()), float(p[lid].max()), float(np.mean(p < 0)))
         else:

@@ -41,6 +41,7 @@ from feseg.io.plotting import (
     YCOM_LABEL,
     concentration_label,
     plot_run,
+    pyplot,
     spacetime_map,
     velocity_peak,
 )
@@ -353,15 +354,6 @@ def exact_steady_ycom(cfg: Config, n: int = 20001) -> dict[str, float]:
 
 
 # ----------------------------------------------------------------------------- figures
-def pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def spacetime(case: Case, name: str):
     """(t, h, xi, f_name) of the run's /spacetime record (f: n_t x n_y)."""
     import h5py

@@ -36,6 +36,7 @@ from petsc4py import PETSc
 
 import feseg
 from feseg.fem.newton import reason_name
+from feseg.models.base import Model
 from feseg.models.column import ChuteModel
 from feseg.models.initial import InventoryWarning
 from feseg.parallel import OutputError, SimulationError, on_root
@@ -63,11 +64,11 @@ class Result:
     t: float
     rows: list[dict]
     stats: RunStats
-    model: ChuteModel
+    model: Model
     outdir: Path | None
 
 
-def model_for(cfg: Config) -> type:
+def model_for(cfg: Config) -> type[Model]:
     """The model class of ``domain.kind``: the 1D column, the 2D (y-z) cross-section or the 3D
     box."""
     if cfg["domain.kind"] == "box":
@@ -174,7 +175,7 @@ def simulate(
     progress: bool = True,
     stop_after_steps: int | None = None,
     prefix: str = "feseg_chute_",
-    model_class: type | None = None,
+    model_class: type[Model] | None = None,
     on_attempt=None,
 ) -> Result:
     """Run the model described by ``cfg`` from ``numerics.t_start`` to ``t_end``; write outputs

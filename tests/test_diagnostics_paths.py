@@ -81,7 +81,7 @@ def test_one_assembly_equals_one_form_each(n):
         for fn in model.xdmf_fields():
             np.testing.assert_array_equal(fn.x.array, old[fn.name], err_msg=fn.name)
         prof = model.profiles()
-        n_owned = model._n_owned
+        n_owned = model.n_owned
         gathered = {k: model.comm.gather(v[:n_owned], root=0) for k, v in old.items()}
         if model.comm.rank == 0:
             assert list(prof) == [*old, "y"]

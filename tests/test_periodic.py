@@ -9,8 +9,10 @@ repeats them in parallel; the parallel-equals-serial comparisons skip on one ran
 """
 
 from mpi4py import MPI
+from petsc4py import PETSc
 
 import basix.ufl
+import dolfinx.fem.petsc
 import numpy as np
 import pytest
 import ufl
@@ -217,6 +219,56 @@ def test_nonlinear_diffusion_newton(case):
     rates = _rates(errs)
     _report(f"nonlinear diffusion ({case}) P2: errors {errs}, rates {rates}")
     assert np.all(np.abs(rates - 3) < 0.2)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("case", ["x-dirichlet", "xy-multiplier"])
+def test_the_public_linearisation_is_the_solvers_own(case):
+    """``linearise`` gives the SNES's (J, -F): J d is the derivative of F along d (to the
+    finite-difference error, O(eps)), the Dirichlet rows are identity; ``bordered`` of the reduced
+    full-space Jacobian is J itself, entry for entry (the benchmarks' preconditioners are built
+    on it)."""
+    comm = MPI.COMM_WORLD
+    msh = mesh.create_unit_square(comm, 6, 6)
+    V = fem.functionspace(msh, ("Lagrange", 2))
+    x = ufl.SpatialCoordinate(msh)
+    u, v = fem.Function(V), ufl.TestFunction(V)
+    u.interpolate(lambda X: 0.3 + 0.2 * np.sin(2 * np.pi * X[0]) * np.cos(2 * np.pi * X[1]))
+    F = ((1 + u**2) * ufl.inner(ufl.grad(u), ufl.grad(v)) - ufl.sin(x[0]) * v) * ufl.dx
+    bcs, dirs, ell = [], XY_PERIODIC, v * ufl.dx
+    if case == "x-dirichlet":
+        g = fem.Function(V)
+        bcs = [fem.dirichletbc(g, fem.locate_dofs_topological(V, 1, _facets(msh, y_walls)))]
+        dirs, ell = X_PERIODIC, None
+    prob = PeriodicNonlinearProblem(F, u, bcs, PeriodicMap(V, dirs),
+                                    petsc_options_prefix=f"per_lin_{case}_",
+                                    petsc_options=_opts(comm), multiplier=ell)
+    x0 = prob.initial_iterate().copy()
+    J, mF0 = prob.linearise(x0)
+    J = J.copy()
+    d = x0.duplicate()
+    lo, hi = d.getOwnershipRange()
+    d.array[:] = np.cos(0.7 * np.arange(lo, hi))  # the same direction on any number of ranks
+    d.array[prob.pm.bc_rows(bcs)] = 0.0  # stay on the Dirichlet values
+    Jd = J.createVecLeft()
+    J.mult(d, Jd)
+    diffs = []
+    for eps in (1e-3, 5e-4):
+        xe = x0.copy()
+        xe.axpy(eps, d)
+        _, mFe = prob.linearise(xe)
+        fd = mF0.copy()
+        fd.axpy(-1.0, mFe)  # F(x + eps d) - F(x)
+        fd.axpy(-eps, Jd)
+        diffs.append(fd.norm() / (eps * Jd.norm()))
+    _report(f"linearise ({case}): |(F(x+e d) - F(x))/e - J d| / |J d| = {diffs}")
+    assert diffs[0] < 1e-2 and 1.6 < diffs[0] / diffs[1] < 2.4  # first order in eps
+    prob.linearise(x0)  # back at x0: u and the full-space Jacobian of x0
+    A = dolfinx.fem.petsc.assemble_matrix(fem.form(ufl.derivative(F, u)))
+    A.assemble()
+    B = prob.bordered(prob.pm.reduce_matrix(A))
+    B.axpy(-1.0, J, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    assert B.norm() == 0.0
 
 
 @pytest.mark.mpi

@@ -216,7 +216,7 @@ def test_species_symbols():
 # ------------------------------------------------------------------ space-time maps
 def _render(draw, width=3.0, height=6.0, dpi=60):
     """RGB pixels of the axes area of a figure drawn by ``draw(ax)`` (no frame, no ticks)."""
-    plt = plotting._pyplot()
+    plt = plotting.pyplot()
     fig = plt.figure(figsize=(width, height), dpi=dpi)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()

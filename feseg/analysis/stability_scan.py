@@ -185,9 +185,9 @@ def write(res: Scan, outdir: Path) -> None:
 def plot(res: Scan, path: Path) -> None:
     """sigma against lambda, one curve per base time, the maxima marked; with several k_x,
     one panel per base time and one curve per k_x."""
-    from feseg.io.plotting import DPI, _pyplot, time_colours
+    from feseg.io.plotting import DPI, pyplot, time_colours
 
-    plt = _pyplot()
+    plt = pyplot()
     if res.kx.size > 1:
         _plot_kx(res, path, plt, DPI)
         return

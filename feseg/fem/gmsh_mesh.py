@@ -8,9 +8,9 @@ flume). The gmsh model is built on rank 0 only and distributed by
 :func:`dolfinx.io.gmsh.model_to_mesh` with ghost mode ``shared_facet`` (as the built-in meshes:
 the models' interior-facet terms need it). gmsh is imported only when a mesh is built.
 
-A model uses them through :meth:`feseg.models.section.CrossSectionModel._make_mesh`, e.g.::
+A model uses them through :meth:`feseg.models.section.CrossSectionModel.make_mesh`, e.g.::
 
-    def _make_mesh(self, nu):
+    def make_mesh(self, nu):
         msh, _, _ = gmsh_mesh.section(self.comm, nu["cells"], self.nz, self.h_ref,
                                       self.width, nu["surface_grading"])
         return msh

@@ -359,10 +359,11 @@ class PeriodicNonlinearProblem:
         self._x = PETSc.Vec().createMPI((n + extra, N + 1), comm=self.comm)
         self._res = self._x.duplicate()
 
-    def _bordered_csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Local CSR of [[J_r, b0], [b0ᵀ, 0]]: each row of J_r gets the column N (lambda); the
-        last rank appends the dense row (b0ᵀ, 0)."""
-        ai, aj, av = self._Jr.getValuesCSR()
+    def _bordered_csr(self, Jr: PETSc.Mat | None = None) -> tuple[np.ndarray, np.ndarray,
+                                                                  np.ndarray]:
+        """Local CSR of [[J_r, b0], [b0ᵀ, 0]] (J_r: the Jacobian's, or ``Jr``): each row of J_r
+        gets the column N (lambda); the last rank appends the dense row (b0ᵀ, 0)."""
+        ai, aj, av = (self._Jr if Jr is None else Jr).getValuesCSR()
         n, N = ai.size - 1, self.pm.n_global
         indptr = ai + np.arange(n + 1, dtype=ai.dtype)
         ends = indptr[1:] - 1
@@ -427,8 +428,9 @@ class PeriodicNonlinearProblem:
             self._Jaug.setValuesCSR(*self._bordered_csr())
             self._Jaug.assemble()
 
-    def solve(self) -> fem.Function:
-        """Solve from the current u (made periodic, Dirichlet values imposed); u = P x_r."""
+    def initial_iterate(self) -> PETSc.Vec:
+        """The SNES vector of the current u as :meth:`solve` starts from it (made periodic,
+        Dirichlet values imposed, the last multiplier): :attr:`x`, filled."""
         self.pm.bc_values(self._bcs, self._gr, self._u)
         self.pm.to_reduced(self._u, self._xr)
         r = self._bc_rows
@@ -438,7 +440,34 @@ class PeriodicNonlinearProblem:
             self._x.array[:n] = self._xr.array_r
             if self.comm.rank == self._last:
                 self._x.array[n] = self.multiplier
-        self._snes.solve(None, self._x)
+        return self._x
+
+    def linearise(self, x: PETSc.Vec | None = None) -> tuple[PETSc.Mat, PETSc.Vec]:
+        """(J, -F) of the SNES at ``x`` (default: :meth:`initial_iterate`), the system of a first
+        Newton iteration. J is :attr:`A` (the problem's own matrix, overwritten by the next
+        assembly), -F a new vector."""
+        x = self.initial_iterate() if x is None else x
+        self._jacobian(self._snes, x, self.A, self.A)
+        rhs = self.A.createVecLeft()
+        self._residual(self._snes, x, rhs)
+        rhs.scale(-1.0)
+        return self.A, rhs
+
+    def bordered(self, Ar: PETSc.Mat) -> PETSc.Mat:
+        """A new matrix laid out as :attr:`A` from a reduced-space matrix ``Ar`` (e.g. a
+        preconditioner's P^T A P): its Dirichlet rows and columns made identity, and with a
+        multiplier the border [[A_r, b0], [b0ᵀ, 0]]. ``Ar`` is modified."""
+        Ar.zeroRowsColumns(self._bc_rows_global, diag=1.0)
+        if not self._lam:
+            return Ar
+        M = PETSc.Mat().createAIJ(self._Jaug.getSizes(), csr=self._bordered_csr(Ar),
+                                  comm=self.comm)
+        M.assemble()
+        return M
+
+    def solve(self) -> fem.Function:
+        """Solve from the current u (made periodic, Dirichlet values imposed); u = P x_r."""
+        self._snes.solve(None, self.initial_iterate())
         self.multiplier = self._state(self._x)[1]
         return self._u
 

@@ -80,7 +80,7 @@ def species_colour(name: str, names: list[str]) -> str:
 def time_colours(n: int) -> list[Any]:
     """One colour per profile time, dark (early) to light (late), from :data:`CMAP` (without
     its last, pale-yellow fifth, which does not show on white)."""
-    plt = _pyplot()
+    plt = pyplot()
     return [plt.get_cmap(CMAP)(x) for x in np.linspace(0.0, 0.8, max(n, 1))]
 
 
@@ -184,12 +184,9 @@ def pyplot() -> Any:
     return plt
 
 
-_pyplot = pyplot  # the name the package's own figures use
-
-
 def _save(fig: Any, path: Path, dpi: int, metadata: dict[str, str] | None = None) -> list[Path]:
     """Save ``fig`` to ``path`` as PNG and close it."""
-    plt = _pyplot()
+    plt = pyplot()
     try:
         fig.savefig(path, dpi=dpi, metadata=metadata)
     finally:
@@ -241,7 +238,7 @@ def _profiles_figure(fh: Any, names: list[str], path: Path, title: str,
     groups = sorted(fh.get(kind, {}).values(), key=lambda g: float(g.attrs.get("t", 0.0)))
     if not groups:
         return []
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12, 7.5), sharey=True, layout="constrained")
     colours, styles = time_colours(len(groups)), ["-", "--", ":", "-."]
     ax_f = axes.flat[0]
@@ -317,7 +314,7 @@ def _spacetime_figures(fh: Any, names: list[str], outdir: Path, title: str,
         return []
     t, h = t[:n_t], h[:n_t]
     keep = spacetime_rows(t, h)
-    plt = _pyplot()
+    plt = pyplot()
     written: list[Path] = []
     for n in names:
         key = f"f_{n}"
@@ -342,7 +339,7 @@ def _centre_of_mass_figure(cols: dict[str, np.ndarray], names: list[str], path: 
     t = cols.get("t")
     if t is None:
         return []
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     for n in names:
         if f"ycom_{n}" in cols:
@@ -368,7 +365,7 @@ def _velocity_figure(cols: dict[str, np.ndarray], path: Path, title: str,
     t = cols.get("t")
     if t is None:
         return []
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
     metadata: dict[str, str] = {}
     if "v_surface" in cols:
@@ -436,7 +433,7 @@ def _slice_figure(snaps: list, names: list[str], plane: Any, xlabel: str, path: 
     ``plane(group) -> (horizontal, y, u_horizontal, u_y, key prefix of f)``."""
     import matplotlib.tri as mtri
 
-    plt = _pyplot()
+    plt = pyplot()
     ns, nt = len(names), len(snaps)
     fig, axes = plt.subplots(ns, nt, figsize=(1.9 * nt + 1.2, 2.3 * ns + 0.6), squeeze=False,
                              sharex=True, sharey=True, layout="constrained")

@@ -1,38 +1,73 @@
-"""What every model shares: the stepper interface on top of a model's spaces (error norm,
-bounds, layer height, the Newton solve with its fresh-Jacobian retry, gathers) and the grading
-of its mesh towards the surface."""
+"""What every model is and shares.
+
+:class:`Model` is the one interface of the column, the cross-section and the box: the union of
+what the stepper (:class:`feseg.stepping.stepper.SteppedModel`), the recorder
+(:class:`feseg.stepping.recorder.RecordedModel`), :func:`feseg.run.simulate` and the hand-off
+use, each consumer stating its own part where it lives. :class:`ModelBase` implements what is
+common (error norm, bounds, layer height, the Newton solve with its fresh-Jacobian retry,
+gathers) and the defaults of what a model may lack (no lagged coefficients, no overturning, no
+pictures, no fluctuations); :func:`grade_towards_surface` grades every model's mesh."""
 
 from __future__ import annotations
+
+from typing import Any, Protocol
 
 from mpi4py import MPI
 from petsc4py import PETSc
 
 import numpy as np
-from dolfinx import mesh
+from dolfinx import fem, mesh
 
+from feseg.params import Config
 from feseg.physics.closures import illposed_indicator
+from feseg.stepping.recorder import RecordedModel
+from feseg.stepping.stepper import SteppedModel
 
 
-class SteppedModelMixin:
-    """What every model shares: the stepper interface (:class:`feseg.stepping.stepper.SteppedModel`)
-    on top of ``comm``, ``cfg``, ``N``, ``idx_u``, ``idx_f``, ``I_window`` and a
-    ``mean_packing_fraction(state)``."""
+class Model(SteppedModel, RecordedModel, Protocol):
+    """Every model: what the stepper and the recorder need, and what the run and the hand-off
+    use besides (the spaces, the initial state, the grains' noise, the width average)."""
+
+    cfg: Config
+    comm: MPI.Comm
+    N: int
+    W: fem.FunctionSpace
+    fluctuations: Any  # :class:`feseg.physics.fluctuations.Fluctuations`, or None
+
+    def set_initial_state(self, cfg: Config) -> float: ...
+    def nodal_width_average(self, state: np.ndarray | None = None) -> dict | None: ...
+
+
+class ModelBase:
+    """What every model shares (the module docstring), on top of ``comm``, ``cfg``, ``N``,
+    ``idx_u``, ``idx_f``, ``I_window`` and a ``mean_packing_fraction(state)``."""
+
+    #: does the model resolve the light-near-base overturn (no stratification warning)?
+    captures_overturning = False
+
+    #: the grains' stochastic species flux (:mod:`feseg.physics.fluctuations`); None: deterministic
+    fluctuations = None
+
+    #: retry a failed lagged-Jacobian solve with fresh Jacobians (see :meth:`solve`)
+    retry_with_fresh_jacobian = True
+
+    #: how many solves were retried so far
+    fresh_jacobian_retries = 0
+
+    def begin_attempt(self, hist: Any) -> None:
+        """Before each step attempt: coefficients lagged on the accepted history; none."""
+
+    def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+        """The 2D snapshot pictures' data (rank 0); a model without them: None."""
+        return None
+
+    def nodal_width_average(self, state: np.ndarray | None = None) -> dict | None:
+        """The width average of the state at its node levels (the hand-off's column state)."""
+        raise NotImplementedError(f"{type(self).__name__} has no width to average over")
 
     def illposed_indicator(self, I: object) -> object:
         """:func:`illposed_indicator` of this model's law."""
         return illposed_indicator(I, self.I_window, self.cfg["rheology.regularisation"])
-
-    def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
-        """Interpolate the expressions ``self._exprs`` (all, or ``fields``) into ``funcs`` and
-        gather their owned values on rank 0: {name: [array per rank]} there, None elsewhere."""
-        data = {}
-        for n, e in self._exprs.items():
-            if fields is not None and n not in fields:
-                continue
-            fn = funcs[n]
-            fn.interpolate(e)
-            data[n] = self.gather_owned(fn.x.array[: self._n_owned])
-        return data if self.comm.rank == 0 else None
 
     def gather_owned(self, values: np.ndarray) -> list[np.ndarray] | None:
         """[copy of ``values`` of each rank] on rank 0, None elsewhere (collective); on one
@@ -70,12 +105,6 @@ class SteppedModelMixin:
         ev, vmax, ef = glob
         return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
 
-    #: the grains' stochastic species flux (:mod:`feseg.physics.fluctuations`); None: deterministic
-    fluctuations = None
-
-    #: retry a failed lagged-Jacobian solve with fresh Jacobians (see :meth:`solve`)
-    retry_with_fresh_jacobian = True
-
     def solve(self) -> tuple[int, int, int]:
         """One Newton solve from the current ``w``; (reason, Newton its, linear its).
 
@@ -100,7 +129,7 @@ class SteppedModelMixin:
             finally:
                 opts[key] = lag
                 s.setFromOptions()
-            self.fresh_jacobian_retries = getattr(self, "fresh_jacobian_retries", 0) + 1
+            self.fresh_jacobian_retries += 1
             reason = s.getConvergedReason()
             its += s.getIterationNumber()
             lits += s.getLinearSolveIterations()

@@ -34,6 +34,7 @@ from feseg.models import initial
 from feseg.models.base import grade_towards_surface
 from feseg.models.section import PLANE_FLOOR, CrossSectionModel
 from feseg.params import Config
+from feseg.physics.closures import Closures
 from feseg.physics.mixture import GranularMixture, Mixture
 
 MESH_AXES = ("x", "y", "z")
@@ -72,11 +73,12 @@ class BoxModel(CrossSectionModel):
         self.length = cfg["domain.length"]
         self.nx = cells_x(cfg)
         super().__init__(cfg, comm, prefix=prefix, source=source, physics=physics)
+        self._build_line_sums()
         if self.fluctuations is not None:
             self._build_species_lines()
 
     # ------------------------------------------------------------------ geometry
-    def _make_mesh(self, nu: dict) -> mesh.Mesh:
+    def make_mesh(self, nu: dict) -> mesh.Mesh:
         """The hexahedral box of :func:`box_mesh`, or (``numerics.mesh = "gmsh"``) the same
         built by gmsh (:func:`feseg.fem.gmsh_mesh.box`)."""
         if nu["mesh"] == "gmsh":
@@ -96,7 +98,7 @@ class BoxModel(CrossSectionModel):
         """x always; z with periodic sides."""
         return [(0, 0.0, self.length), *super().periodic_directions()]
 
-    def _horizontal_extent(self) -> dict[int, tuple[float, float]]:
+    def horizontal_extent(self) -> dict[int, tuple[float, float]]:
         """{coordinate: (lo, hi)} of x and z."""
         return {0: (0.0, self.length), self.iz: (0.0, self.width)}
 
@@ -104,35 +106,16 @@ class BoxModel(CrossSectionModel):
         """eta(x, z) (:func:`feseg.models.initial.interface_displacement_xz`)."""
         return initial.interface_displacement_xz(self.cfg, x[0], x[self.iz])
 
-    def _snapshot_nodes(self, X: np.ndarray) -> np.ndarray:
-        """The y-z slice at x = 0 (the plane of the paper's DEM snapshots)."""
-        return np.isclose(X[:, 0], 0.0)
-
-    def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
-        """The section's y-z slice at x = 0 (keys y, z, u_y, u_z, f_i) plus the x-y slice at
-        z = 0 (keys xy_x, xy_y, xy_u_x, xy_u_y, xy_f_i): the two planes of the paper's DEM
-        snapshots, gathered on rank 0 (None elsewhere). Collective."""
-        out = super().snapshot(state)  # also evaluates u and f_i on the Q1 nodes
-        n = self._n_owned
-        X = self.V1.tabulate_dof_coordinates()[:n]
-        keep = np.isclose(X[:, self.iz], 0.0)
-        uv = self.out_funcs["u"].x.array.reshape(-1, 3)[:n][keep]
-        data = {"xy_x": X[keep, 0], "xy_y": X[keep, self.iy], "xy_u_x": uv[:, 0],
-                "xy_u_y": uv[:, 1]}
-        for name in self.cfg.names:
-            data[f"xy_f_{name}"] = self._prof_funcs[f"f_{name}"].x.array[:n][keep]
-        gathered = {k: self.comm.gather(np.ascontiguousarray(v), root=0) for k, v in data.items()}
-        if self.comm.rank != 0:
-            return None
-        return {**out, **{k: np.concatenate(v) for k, v in gathered.items()}}
+    def snapshot_planes(self, X: np.ndarray) -> list[tuple[str, np.ndarray, tuple[str, str]]]:
+        """The two planes of the paper's DEM snapshots: the y-z slice at x = 0 (keys y, z, u_y,
+        u_z, f_i) and the x-y slice at z = 0 (keys xy_x, xy_y, xy_u_x, xy_u_y, xy_f_i)."""
+        return [("", np.isclose(X[:, 0], 0.0), ("y", "z")),
+                ("xy_", np.isclose(X[:, self.iz], 0.0), ("x", "y"))]
 
     # ------------------------------------------------------------------ diagnostics
-    def _build_diagnostics(self) -> None:
-        """The section's diagnostics plus the mean bulk density and the k_x split."""
-        super()._build_diagnostics()
-        self._keys.append("rho_b")
-        self._scalar_forms.append(fem.form(self._cl_out.rho_b * self.dx))
-        self._build_line_sums()
+    def scalar_integrals(self, cl: Closures) -> dict[str, ufl.Form]:
+        """The section's integrals plus the bulk density's (for the k_x split)."""
+        return {**super().scalar_integrals(cl), "rho_b": cl.rho_b * self.dx}
 
     def _build_species_lines(self) -> None:
         """The downslope line of every species node and the lumped mass of its owned nodes and
@@ -232,10 +215,9 @@ class BoxModel(CrossSectionModel):
         i = cols.index("ke_plane") + 1
         return [*cols[:i], "ke_kx0", "ke_kx_nonzero", *cols[i:]]
 
-    def scalars(self, state: np.ndarray | None = None) -> dict[str, float]:
+    def scalars_of(self, v: dict[str, float]) -> dict[str, float]:
         """The section's scalars (plane averages over x and z) plus the k_x split of ke."""
-        out = super().scalars(state)
-        v = self._last_integrals
+        out = super().scalars_of(v)
         out["ke_kx0"], out["ke_kx_nonzero"] = self.kx_energies(v["rho_b"] / v["area"])
         return out
 

@@ -37,12 +37,11 @@ import dolfinx
 import dolfinx.fem.petsc
 import numpy as np
 import ufl
-from dolfinx import cpp as _cpp
 from dolfinx import fem, mesh
 
 from feseg.fem.newton import newton_options
 from feseg.models import initial
-from feseg.models.base import SteppedModelMixin, grade_towards_surface
+from feseg.models.base import ModelBase, grade_towards_surface
 from feseg.params import Config
 from feseg.physics.closures import Closures, segregation_pressure_floor
 from feseg.physics.mixture import GranularMixture, Tests, mesh_jet
@@ -66,9 +65,7 @@ class _PointTerms:
         """The n local (this rank's) integrals: the terms summed in order."""
         b, n = self.b, self.n
         b[:] = 0.0
-        form = self.form._cpp_object  # fem.assemble_vector without its dispatch
-        _cpp.fem.assemble_vector(b, form, _cpp.fem.pack_constants(form),
-                                 _cpp.fem.pack_coefficients(form))
+        fem.assemble_vector(b, self.form)  # into the array b
         if not self.terms:
             return np.zeros(n)
         terms = b[: self.terms * n].reshape(-1, n) if self.idx is None else b[self.idx]
@@ -87,7 +84,7 @@ def interval_mesh(comm: MPI.Comm, cells: int, h: float, grading: float) -> mesh.
     return msh
 
 
-class ChuteModel(SteppedModelMixin):
+class ChuteModel(ModelBase):
     """Spaces, closures, residual and solver for the 1D chute, built once and reused."""
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD, prefix: str = "feseg_chute_"):
@@ -239,7 +236,7 @@ class ChuteModel(SteppedModelMixin):
         n_owned = self.V1.dofmap.index_map.size_local
         xi = self._x_ref_dofs = self.V1.tabulate_dof_coordinates()[:n_owned, 0] / self.h_ref
         all_xi = self.gather_owned(xi)
-        self._n_owned = n_owned
+        self.n_owned = n_owned
         if self.comm.rank == 0:
             cat = np.concatenate(all_xi)
             self._order = np.argsort(cat, kind="stable")
@@ -307,11 +304,16 @@ class ChuteModel(SteppedModelMixin):
         self._prof_flat = self._prof_buf.reshape(-1, len(fields))
         self._prof_key: tuple | None = None
         self._w_tmp_values = self.w_tmp.x.array  # a view of w_tmp's values (the same memory)
+        # the scalar constants it reads (every model parameter is one: their values key it)
+        self._prof_consts = ufl.algorithms.analysis.extract_constants(
+            self._prof_expr.ufl_expression)
+        if any(c.ufl_shape for c in self._prof_consts):
+            raise RuntimeError("the profile Expression reads a non-scalar Constant")
 
     def _profile_key(self) -> tuple[float, bytes, np.ndarray]:
         """What the profile Expression's values depend on: the grid height (the geometry is
         x_ref h / h_ref, :meth:`set_height`), the bits of ``w_tmp`` and the packed constants."""
-        consts = _cpp.fem.pack_constants(self._prof_expr._cpp_object)
+        consts = np.array([c.value for c in self._prof_consts], dtype=float)
         return self.h, self._w_tmp_values.tobytes(), consts
 
     def _profile_cached(self, key: tuple[float, bytes, np.ndarray]) -> bool:
@@ -326,18 +328,15 @@ class ChuteModel(SteppedModelMixin):
         at the same output time (and v_surface after them) share one evaluation."""
         key = self._profile_key()
         if not self._profile_cached(key):
-            expr, msh = self._prof_expr._cpp_object, self.msh._cpp_object
-            coeffs = _cpp.fem.pack_coefficients(expr, msh, self._prof_cells)
             self._prof_key = None  # invalid while the buffer is overwritten
-            _cpp.fem.tabulate_expression(self._prof_buf, expr, key[2], coeffs, msh,
-                                         self._prof_cells)
+            self._prof_expr.eval(self.msh, self._prof_cells, values=self._prof_buf)
             self._prof_key = (key[0], key[1], key[2].tobytes())
         return self._prof_flat
 
     def _profile_values(self, owned: bool = False) -> np.ndarray:
         """Every profile field at every local (or ``owned``) V1 dof of ``w_tmp``, shape
         (dofs, fields): the values ``out_funcs[n].interpolate`` gives, from one evaluation."""
-        src = self._prof_last[: self._n_owned] if owned else self._prof_last
+        src = self._prof_last[: self.n_owned] if owned else self._prof_last
         return self._profile_eval()[src]
 
     def diagnostic_columns(self) -> list[str]:
@@ -401,7 +400,7 @@ class ChuteModel(SteppedModelMixin):
         return vals[0, self._top_point, col]
 
     def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
-        """As :meth:`SteppedModelMixin.gather_fields` ({name: [owned values per rank]} on rank
+        """As :meth:`ModelBase.gather_fields` ({name: [owned values per rank]} on rank
         0, None elsewhere, for the profile fields, all or ``fields``), from one evaluation of
         every field and, on several ranks, one gather. ``funcs`` is not filled
         (:meth:`xdmf_fields` fills ``out_funcs``)."""
@@ -409,7 +408,7 @@ class ChuteModel(SteppedModelMixin):
                                                           if n in fields]
         cols = [self._prof_col[n] for n in names]
         if self.comm.size == 1:  # no gather: one fancy index into the evaluated Expression
-            flat, src = self._profile_eval(), self._prof_last[: self._n_owned]
+            flat, src = self._profile_eval(), self._prof_last[: self.n_owned]
             return {n: [flat[src, c]] for n, c in zip(names, cols, strict=True)}
         vals = self._profile_values(owned=True)
         blocks = self.gather_owned(vals if len(cols) == vals.shape[1] else vals[:, cols])

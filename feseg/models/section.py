@@ -47,7 +47,7 @@ from feseg.fem.linear_solvers import attach_splits
 from feseg.fem.newton import newton_options, reason_name
 from feseg.fem.periodic import PeriodicMap, PeriodicNonlinearProblem
 from feseg.models import initial
-from feseg.models.base import SteppedModelMixin, grade_towards_surface
+from feseg.models.base import ModelBase, grade_towards_surface
 from feseg.params import Config
 from feseg.physics import rheology
 from feseg.physics.closures import Closures
@@ -83,7 +83,7 @@ def cells_z(cfg: Config) -> int:
     return max(2, round(cfg["domain.width"] / (cfg["chute.h_min"] / cfg["numerics.cells"])))
 
 
-class CrossSectionModel(SteppedModelMixin):
+class CrossSectionModel(ModelBase):
     """Spaces, closures, residual and solver of the cross-section, built once and reused.
 
     The geometry enters only through :attr:`MESH_AXES` (the axes the mesh spans, in the order of
@@ -109,7 +109,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.width = cfg["domain.width"]
         self.iy, self.iz = self.MESH_AXES.index("y"), self.MESH_AXES.index("z")
         self.nz = cells_z(cfg)
-        self.msh = self._make_mesh(nu)
+        self.msh = self.make_mesh(nu)
         self._x_ref = self.msh.geometry.x[:, self.iy].copy()
         cell = self.msh.basix_cell()
         elems = [basix.ufl.element("Lagrange", cell, k, shape=(3,)),
@@ -158,7 +158,7 @@ class CrossSectionModel(SteppedModelMixin):
         self.fluctuations = (Fluctuations(self) if cfg["fluctuations.enabled"] else None)
 
     # ------------------------------------------------------------------ geometry
-    def _make_mesh(self, nu: dict) -> mesh.Mesh:
+    def make_mesh(self, nu: dict) -> mesh.Mesh:
         """The (y, z) quadrilateral mesh of :func:`section_mesh`, or (``numerics.mesh =
         "gmsh"``) the same built by gmsh (:func:`feseg.fem.gmsh_mesh.section`), optionally graded
         toward the side walls (``numerics.wall_grading``)."""
@@ -235,7 +235,7 @@ class CrossSectionModel(SteppedModelMixin):
         return mu_w * P * ufl.dot(u, w_u) / slip * self.ds_walls
 
     def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
-        """The stepper's scaled error (:meth:`feseg.models.base.SteppedModelMixin.error_norm`), and
+        """The stepper's scaled error (:meth:`feseg.models.base.ModelBase.error_norm`), and
         with ``numerics.plane_rtol`` = r > 0 the in-plane velocity's against its own size,
 
             |e_plane|_inf / (r max(|u_plane|_inf, PLANE_FLOOR)),   u_plane = (u_y, u_z),
@@ -370,7 +370,24 @@ class CrossSectionModel(SteppedModelMixin):
     def _build_diagnostics(self) -> None:
         """Scalar forms, width-averaged profile machinery and the XDMF output functions."""
         cl = self.closures(self.w_tmp)
-        self._cl_out = cl
+        forms = self.scalar_integrals(cl)
+        self._keys = list(forms)
+        self._scalar_forms = [fem.form(F) for F in forms.values()]
+        self._build_profiles(cl)
+        V1v = fem.functionspace(self.msh, ("Lagrange", 1, (3,)))
+        V1 = fem.functionspace(self.msh, ("Lagrange", 1))
+        pts = V1.element.interpolation_points
+        xd = {"u": (V1v, cl.u), "p": (V1, cl.p), "I": (V1, cl.I),
+              "phi": (V1, cl.phi)}
+        for name, fi in zip(self.cfg.names, cl.f, strict=True):
+            xd[f"f_{name}"] = (V1, fi)
+        self.out_funcs = {n: fem.Function(V, name=n) for n, (V, _) in xd.items()}
+        self._xdmf_exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, (_, e) in xd.items()}
+
+    def scalar_integrals(self, cl: Closures) -> dict[str, ufl.Form]:
+        """{name: integral} of the diagnostics row (:meth:`scalars_of`) on the closures of
+        ``w_tmp``: measures, velocities, the in-plane energy, the species' moments, lid values
+        and z-modes. A model on this one adds its own (the box: the mean bulk density)."""
         dx = self.dx
         X = ufl.SpatialCoordinate(self.msh)
         y, z = X[self.iy], X[self.iz]
@@ -388,18 +405,7 @@ class CrossSectionModel(SteppedModelMixin):
                 arg = 2.0 * math.pi * n * z / self.width
                 forms[f"c{n}_{name}"] = fi * ufl.cos(arg) * dx
                 forms[f"s{n}_{name}"] = fi * ufl.sin(arg) * dx
-        self._keys = list(forms)
-        self._scalar_forms = [fem.form(F) for F in forms.values()]
-        self._build_profiles(cl)
-        V1v = fem.functionspace(self.msh, ("Lagrange", 1, (3,)))
-        V1 = fem.functionspace(self.msh, ("Lagrange", 1))
-        pts = V1.element.interpolation_points
-        xd = {"u": (V1v, cl.u), "p": (V1, cl.p), "I": (V1, cl.I),
-              "phi": (V1, cl.phi)}
-        for name, fi in zip(self.cfg.names, cl.f, strict=True):
-            xd[f"f_{name}"] = (V1, fi)
-        self.out_funcs = {n: fem.Function(V, name=n) for n, (V, _) in xd.items()}
-        self._xdmf_exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, (_, e) in xd.items()}
+        return forms
 
     def _build_profiles(self, cl: Closures) -> None:
         """Width averages on the Q1 nodes: y levels, trapezoid weights in z, gathered once."""
@@ -411,8 +417,7 @@ class CrossSectionModel(SteppedModelMixin):
             fields[f"f_{name}"] = fi
         self._prof_funcs = {n: fem.Function(V1) for n in fields}
         self._exprs = {n: fem.Expression(e, pts, comm=self.comm) for n, e in fields.items()}
-        n_owned = V1.dofmap.index_map.size_local
-        self._n_owned = n_owned
+        self.n_owned = n_owned = V1.dofmap.index_map.size_local
         X = V1.tabulate_dof_coordinates()[:n_owned]
         allX = self.comm.gather(X.copy(), root=0)
         self._bins = self._weights = self.xi = None
@@ -426,13 +431,25 @@ class CrossSectionModel(SteppedModelMixin):
                                         self.h_ref))
         self._top = top
 
+    def gather_fields(self, funcs: dict, fields: list[str] | None = None) -> dict | None:
+        """Interpolate the profile expressions (all, or ``fields``) into ``funcs`` and gather
+        their owned values on rank 0: {name: [array per rank]} there, None elsewhere."""
+        data = {}
+        for n, e in self._exprs.items():
+            if fields is not None and n not in fields:
+                continue
+            fn = funcs[n]
+            fn.interpolate(e)
+            data[n] = self.gather_owned(fn.x.array[: self.n_owned])
+        return data if self.comm.rank == 0 else None
+
     def _plane_weights(self, X: np.ndarray) -> np.ndarray:
         """Trapezoid weights of the Q1 node rows across the section, per horizontal axis:
         1/2 at z = 0 and z = W and 1 inside for uniform rows (and per further horizontal axis
         of the mesh likewise); for graded rows (a wall-graded flume) half the sum of the two
         neighbouring spacings."""
         w = np.ones(X.shape[0])
-        for axis, (lo, hi) in self._horizontal_extent().items():
+        for axis, (lo, hi) in self.horizontal_extent().items():
             levels, inv = np.unique(np.round(X[:, axis], 9), return_inverse=True)
             gaps = np.diff(levels)
             if np.allclose(gaps, gaps[0], rtol=1e-6):
@@ -442,7 +459,7 @@ class CrossSectionModel(SteppedModelMixin):
                 w *= (0.5 * (np.r_[0.0, gaps] + np.r_[gaps, 0.0]))[inv.ravel()]
         return w
 
-    def _horizontal_extent(self) -> dict[int, tuple[float, float]]:
+    def horizontal_extent(self) -> dict[int, tuple[float, float]]:
         """{coordinate: (lo, hi)} of the horizontal (uniformly meshed) axes: z."""
         return {self.iz: (0.0, self.width)}
 
@@ -475,7 +492,11 @@ class CrossSectionModel(SteppedModelMixin):
         """Width-averaged 1D columns plus the in-plane flow and mode amplitudes (``w_tmp``)."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        v = self._last_integrals = self._integrals()
+        return self.scalars_of(self._integrals())
+
+    def scalars_of(self, v: dict[str, float]) -> dict[str, float]:
+        """The diagnostics row of ``w_tmp`` from its summed integrals ``v``
+        (:meth:`scalar_integrals`). Collective."""
         area = v["area"]
         out = {"h": self.h, "v_avg": v["ux"] / area, "v_surface": v["ux_top"] / self.lid_area,
                "phi_avg": v["phi"] / area, "illposed_fraction": v["illposed"] / area,
@@ -563,27 +584,36 @@ class CrossSectionModel(SteppedModelMixin):
             fn.interpolate(self._xdmf_exprs[name])
         return list(self.out_funcs.values())
 
-    def _snapshot_nodes(self, X: np.ndarray) -> np.ndarray:
-        """The owned Q1 nodes of the snapshot pictures: all of the section's."""
-        return np.ones(X.shape[0], dtype=bool)
+    def snapshot_planes(self, X: np.ndarray) -> list[tuple[str, np.ndarray, tuple[str, str]]]:
+        """(key prefix, which of the owned Q1 nodes ``X`` lie on it, its two axes) of each plane
+        of the snapshot pictures: the whole (y, z) section."""
+        return [("", np.ones(X.shape[0], dtype=bool), ("y", "z"))]
 
     def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
-        """f_i, u_y, u_z at the Q1 nodes with their (y, z), gathered on rank 0 (None elsewhere):
-        the cross-section pictures of the paper's DEM snapshots. Collective."""
+        """On each plane of :meth:`snapshot_planes`: its two coordinates, the velocity
+        components along them (u_<axis>) and f_i at the Q1 nodes, the keys behind the plane's
+        prefix, gathered on rank 0 (None elsewhere): the cross-section pictures of the paper's
+        DEM snapshots. Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
-        n = self._n_owned
+        n = self.n_owned
         X = self.V1.tabulate_dof_coordinates()[:n]  # the current geometry: y in [0, h]
-        keep = self._snapshot_nodes(X)
         u = self.out_funcs["u"]
         u.interpolate(self._xdmf_exprs["u"])
-        uv = u.x.array.reshape(-1, 3)[:n][keep]
-        data = {"y": X[keep, self.iy], "z": X[keep, self.iz], "u_y": uv[:, 1],
-                "u_z": uv[:, 2]}
+        uv = u.x.array.reshape(-1, 3)[:n]
+        f = {}
         for name in self.cfg.names:
             fn = self._prof_funcs[f"f_{name}"]
             fn.interpolate(self._exprs[f"f_{name}"])
-            data[f"f_{name}"] = fn.x.array[:n][keep]
+            f[name] = fn.x.array[:n]
+        data = {}
+        for prefix, keep, axes in self.snapshot_planes(X):
+            for a in axes:
+                data[prefix + a] = X[keep, self.MESH_AXES.index(a)]
+            for a in axes:
+                data[f"{prefix}u_{a}"] = uv[keep, VELOCITY_AXES.index(a)]
+            for name in self.cfg.names:
+                data[f"{prefix}f_{name}"] = f[name][keep]
         gathered = {k: self.comm.gather(np.ascontiguousarray(v), root=0) for k, v in data.items()}
         if self.comm.rank != 0:
             return None

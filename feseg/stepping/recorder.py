@@ -23,7 +23,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from mpi4py import MPI
 
@@ -123,10 +123,29 @@ def density_inversion(y: np.ndarray, f: np.ndarray,
     return float(excess[k] / contrast), float(0.5 * (y[j + s] + y[min(j + s + 1, k)]))
 
 
+class RecordedModel(Protocol):
+    """What :class:`Recorder` needs from a model (:class:`feseg.models.base.Model`)."""
+
+    msh: Any
+    w_tmp: Any
+    h: float
+    masses: list[float]
+    xi: Any  # the profiles' relative heights y / h (rank 0)
+    captures_overturning: bool
+
+    def set_height(self, h: float) -> None: ...
+    def diagnostic_columns(self) -> list[str]: ...
+    def scalars(self, state: np.ndarray | None = None) -> dict[str, float]: ...
+    def profiles(self, state: np.ndarray | None = None,
+                 fields: list[str] | None = None) -> dict[str, np.ndarray] | None: ...
+    def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None: ...
+    def xdmf_fields(self) -> list[Any]: ...
+
+
 class Recorder:
     """Evaluates the scheduled events on interpolated states and writes them."""
 
-    def __init__(self, model: Any, cfg: Config, outdir: Path | None, comm: MPI.Comm,
+    def __init__(self, model: RecordedModel, cfg: Config, outdir: Path | None, comm: MPI.Comm,
                  stats: RunStats, t_start: float, resume_t: float | None, avg_acc: dict):
         self.model, self.cfg, self.outdir, self.comm, self.stats = model, cfg, outdir, comm, stats
         self.names = cfg.names
@@ -317,13 +336,11 @@ class Recorder:
     def _stratification_known(self) -> bool:
         """No check needed: already warned, a single species, or a model that resolves the
         overturning (the same on every rank)."""
-        return self.warned or len(self.names) < 2 or getattr(self.model, "captures_overturning",
-                                                                False)
+        return self.warned or len(self.names) < 2 or self.model.captures_overturning
 
     def _profile(self, tk: float, kind: str, k: int) -> None:
         prof = self.model.profiles()
-        snap = self.model.snapshot() if kind == "raw" and hasattr(self.model, "snapshot") \
-            else None
+        snap = self.model.snapshot() if kind == "raw" else None
 
         def write() -> None:
             if self.store is None:

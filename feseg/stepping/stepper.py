@@ -51,8 +51,7 @@ class SteppedModel(Protocol):
     def bounds(self, state: np.ndarray) -> tuple[float, float] | None: ...
     def error_norm(self, e: np.ndarray, new: np.ndarray) -> float: ...
     def is_finite(self, state: np.ndarray) -> bool: ...
-    # optional: begin_attempt(history) before each attempt, for coefficients lagged on the
-    # accepted states (the cross-section's entropy viscosity)
+    def begin_attempt(self, hist: History) -> None: ...
 
 
 @dataclass
@@ -159,9 +158,7 @@ class Stepper:
         if q > 1:
             m.w_nm1.x.array[:] = hist.states[1].x
         m.w.x.array[:] = pred.x
-        begin = getattr(m, "begin_attempt", None)
-        if begin is not None:  # lagged coefficients from the accepted history
-            begin(hist)
+        m.begin_attempt(hist)  # coefficients lagged on the accepted history (if any)
         h = pred.h if nu["layer_height"] == "dilatant" else hist.newest.h
         reason, its, lits, k, h = self._solve_with_height(h)
         new = m.w.x.array.copy()
