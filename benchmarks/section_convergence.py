@@ -65,8 +65,9 @@ def case(ny: int, nz: int, stabilisation: str, velocity: str = "rest") -> dict:
                     "interface_width": 2.0, "initial_velocity": velocity,
                     "perturbation": {"amplitude": 0.5, "mode": 1}},
         "rheology": {"pressure_min": 0.5},
+        # bounds_tolerance 1e-3: these results' (before the light-near-base "auto" of 5e-3)
         "numerics": {"cells": ny, "cells_z": nz, "t_end": TIMES[-1],
-                     "stabilisation": stabilisation},
+                     "stabilisation": stabilisation, "bounds_tolerance": 1.0e-3},
         "output": {"every": 50.0, "profile_times": [], "xdmf_every": 1e9,
                    "checkpoint_every": 1e9, "progress_every_s": 0.0},
     }

@@ -46,7 +46,9 @@ BASE = {
                 "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
     "rheology": {"pressure_min": 0.5},
     # plane_rtol 0: the step controller of these results (benchmarks.STUDY_CONTROLLER)
-    "numerics": {"cells": 12, "cells_z": 10, "t_end": 50.0, "plane_rtol": 0.0},
+    # bounds_tolerance 1e-3: these results' (before the light-near-base "auto" of 5e-3)
+    "numerics": {"cells": 12, "cells_z": 10, "t_end": 50.0, "plane_rtol": 0.0,
+                 "bounds_tolerance": 1.0e-3},
     "output": {"every": 10.0, "profile_times": [], "xdmf_every": 1e9, "checkpoint_every": 1e9,
                "progress_every_s": 0.0},
 }

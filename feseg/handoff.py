@@ -17,12 +17,16 @@ true`` in a cross-section config runs the section until, at a check (every
 ``handoff.at = T`` > 0 switches instead at the first accepted step at or after T, whatever the
 state (as the paper restarts its 1D model from DEM profiles at a chosen time).
 
-The section's width-averaged concentrations at that time t_s (``handoff_profile.csv``) and its
-downslope velocity (``handoff_profile_velocity.csv``) are then the column's initial state, with
-``numerics.t_start = t_s`` and the section's h(t_s). Folders: the section's outputs in ``DIR``,
-the column's in ``DIR/column``, the switch in ``DIR/handoff.json``, and both parts' common
-columns (t, h, v_avg, v_surface, phi_avg, ycom_*, mean_f_*, and ``dimension``: 2 or 1) in
-``DIR/hybrid.csv``.
+The section's run ends there (its step callback returns True), and its width average at the
+node levels at that time t_s, the concentrations and the downslope velocity
+(:class:`feseg.models.initial.Profile`), is the column's initial state, handed over in memory,
+with ``numerics.t_start = t_s`` and the section's h(t_s). ``handoff_profile.csv`` and
+``handoff_profile_velocity.csv`` record it; the column's config.toml names them, so the column
+can be rerun alone from the same start (to the files' 12 digits).
+
+Folders: the section's outputs in ``DIR``, the column's in ``DIR/column``, the switch in
+``DIR/handoff.json``, and both parts' common columns (t, h, v_avg, v_surface, phi_avg, ycom_*,
+mean_f_*, and ``dimension``: 2 or 1) in ``DIR/hybrid.csv``.
 """
 
 from __future__ import annotations
@@ -36,14 +40,12 @@ from mpi4py import MPI
 
 import numpy as np
 
+from feseg.models.initial import Profile
 from feseg.params import Config, load_config
+from feseg.run import Result
 from feseg.stepping.recorder import density_inversion
 
 COMMON = ("t", "h", "v_avg", "v_surface", "phi_avg")
-
-
-class _HandOff(Exception):
-    """Raised from the step callback to end the section run at an accepted step."""
 
 
 @dataclass
@@ -53,8 +55,8 @@ class HybridResult:
 
     t_switch: float | None
     reason: str
-    section: object
-    column: object | None
+    section: Result
+    column: Result | None
     at_switch: dict | None = None  # the section's scalars (diagnostics) at t_switch
 
 
@@ -73,7 +75,8 @@ def criterion(scal: dict, inversion: float, ke_peak: float, cfg: Config) -> tupl
 
 
 class _Watch:
-    """The step callback: checks the criterion on accepted states every check_every."""
+    """The step callback: checks the criterion on accepted states every check_every, and ends
+    the section's run (returns True) where it holds."""
 
     def __init__(self, cfg: Config, comm: MPI.Comm, models: list):
         self.cfg, self.comm, self.models = cfg, comm, models
@@ -83,10 +86,10 @@ class _Watch:
         self.state = self.profile = self.scalars = None
         self.reason = ""
 
-    def __call__(self, t: float, dt: float, attempt) -> None:
-        """Collective: every rank runs the same attempts."""
+    def __call__(self, t: float, dt: float, attempt) -> bool:
+        """Collective: every rank runs the same attempts. True: switch at this state."""
         if attempt.why is not None or attempt.state.t < self.next_check - 1e-9:
-            return
+            return False
         self.next_check = attempt.state.t + self.cfg["handoff.check_every"]
         model = self.models[-1]
         x = attempt.state.x
@@ -102,19 +105,22 @@ class _Watch:
                 decision = (True, f"handoff.at = {self.cfg['handoff.at']:g} ({decision[1]})")
         ok, why = self.comm.bcast(decision, root=0)
         if ok:
-            self.state, self.profile, self.reason = attempt.state, prof, why
-            self.scalars = scal
-            raise _HandOff(why)
+            self.state, self.reason, self.scalars = attempt.state, why, scal
+            prof = self.comm.bcast(prof, root=0)  # the column's start, on every rank
+            self.profile = Profile.from_average(prof, self.cfg.names)
+        return ok
 
 
-def write_profile_csv(prof: dict, names: list[str], path: Path) -> tuple[Path, Path]:
-    """``path``: y, f_<name>... (clipped to [0, 1], each row rescaled to sum 1), and beside it
-    ``*_velocity.csv``: y, v_x, the width-averaged downslope velocity."""
-    from feseg.io.output import write_profile_csv as write_f
-
-    write_f(prof, names, path)
+def write_profile_csv(profile: Profile, names: list[str], path: Path) -> tuple[Path, Path]:
+    """The record of the hand-off state (the column starts from it in memory, and its
+    config.toml names these files, so that the column can be rerun alone): ``path``: y,
+    f_<name>..., and beside it ``*_velocity.csv``: y, v_x, the width-averaged downslope
+    velocity."""
+    header = "y," + ",".join(f"f_{n}" for n in names)
+    np.savetxt(path, np.column_stack([profile.y, *profile.f]), delimiter=",", header=header,
+               comments="", fmt="%.12g")
     vpath = path.with_name(path.stem + "_velocity.csv")
-    np.savetxt(vpath, np.column_stack([prof["y"], prof["v_x"]]), delimiter=",", comments="",
+    np.savetxt(vpath, np.column_stack([profile.y, profile.v_x]), delimiter=",", comments="",
                header="y,v_x", fmt="%.12g")
     return path, vpath
 
@@ -143,13 +149,11 @@ def simulate_hybrid(cfg: Config, outdir: str | Path, *, comm: MPI.Comm = MPI.COM
         return models[-1]
 
     watch = _Watch(cfg, comm, models)
-    try:
-        sec = simulate(cfg, outdir, comm=comm, progress=progress, prefix=prefix,
-                       model_class=build, on_attempt=watch)
+    sec = simulate(cfg, outdir, comm=comm, progress=progress, prefix=prefix, model_class=build,
+                   on_attempt=watch)
+    if watch.state is None:
         on_root(comm, lambda: _write_record(outdir, None, "the criterion never held", cfg))
         return HybridResult(None, "the criterion never held", sec, None)
-    except _HandOff:
-        pass
     t_s = watch.state.t
     csv = (outdir / "handoff_profile.csv").resolve()
     vcsv = csv.with_name(csv.stem + "_velocity.csv")
@@ -157,9 +161,9 @@ def simulate_hybrid(cfg: Config, outdir: str | Path, *, comm: MPI.Comm = MPI.COM
     if comm.rank == 0 and progress:
         print(f"feseg: hand-off to the column at t = {t_s:.6g} ({watch.reason})", flush=True)
     col = simulate(column_config(cfg, csv, vcsv, t_s), outdir / "column", comm=comm,
-                   progress=progress, prefix=prefix + "column_")
+                   progress=progress, prefix=prefix + "column_", initial_profile=watch.profile)
     on_root(comm, lambda: _write_record(outdir, t_s, watch.reason, cfg))
-    return HybridResult(t_s, watch.reason, None, col, watch.scalars)
+    return HybridResult(t_s, watch.reason, sec, col, watch.scalars)
 
 
 def _write_record(outdir: Path, t_s: float | None, reason: str, cfg: Config) -> None:

@@ -55,7 +55,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "anisotropy": "variable",
         "a_constant": 0.35 / 3.0,
         "shear_rate_eps": 1.0e-5,
-        "pressure_min": 1.0e-3,
+        # "auto": per model and start (_resolve_model_defaults)
+        "pressure_min": "auto",
         "regularisation": "none",
     },
     "numerics": {
@@ -75,7 +76,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "v_rtol": 1.0e-3,
         "f_atol": 1.0e-3,
         "plane_rtol": "auto",
-        "bounds_tolerance": 1.0e-3,
+        "bounds_tolerance": "auto",
         "max_rejections": 12,
         "layer_height": "dilatant",
         "stabilisation": "auto",
@@ -86,8 +87,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "snes_atol": 1.0e-10,
         "snes_rtol": 1.0e-9,
         "snes_max_it": 25,
-        "jacobian_lag": 1,
-        "jacobian_lag_persists": False,
+        "jacobian_lag": "auto",
+        "jacobian_lag_persists": "auto",
         "linear_solver": "auto",
         "quadrature_degree": 0,
     },
@@ -268,6 +269,7 @@ def validate(raw: dict) -> Config:
     merged = _merge(raw)
     _validate_mixture(merged)
     _validate_domain(merged)
+    _resolve_model_defaults(merged)
     _validate_physics(merged)
     _validate_numerics(merged)
     _validate_output(merged)
@@ -281,6 +283,49 @@ def validate(raw: dict) -> Config:
 #: the smallest lid floor with which the light-near-base cross-section goes through its overturn
 #: (docs/stability-2d.md section 4: 1e-3 fails at t ~ 150, 0.1 at t ~ 240, 0.5 and 1 go through)
 SECTION_PRESSURE_MIN = 0.5
+
+#: the "auto" values of the keys that depend on the model (_resolve_model_defaults): the 1D
+#: defaults, and those of a light-near-base cross-section or box (lid tension in the overturn,
+#: a thin pure top layer), binary / three species and more; the box's chord Newton
+MODEL_DEFAULTS = {
+    "rheology.pressure_min": {"column": 1.0e-3, "overturn": (SECTION_PRESSURE_MIN, 1.0)},
+    "numerics.bounds_tolerance": {"column": 1.0e-3, "overturn": (5.0e-3, 5.0e-3)},
+    "numerics.jacobian_lag": {"column": 1, "box": (10, 3)},
+    "numerics.jacobian_lag_persists": {"column": False, "box": (True, True)},
+}
+
+
+_AUTO_RANGES = {"rheology.pressure_min": "a number in (0, 1]",
+                "numerics.bounds_tolerance": "a number in [0, 0.5]",
+                "numerics.jacobian_lag": "an integer in [1, 100]",
+                "numerics.jacobian_lag_persists": "true or false"}
+
+
+def _resolve_model_defaults(merged: dict) -> None:
+    """The keys of :data:`MODEL_DEFAULTS` set to "auto" (their default) take the value that works
+    for the model and the start, and are written so into the run's config.toml:
+
+    * a cross-section or box started light-near-base (it overturns): the lid floor
+      rheology.pressure_min = 0.5 (binary) or 1.0 (three species or more; with 1e-3 the
+      binary fails in the overturn at t ~ 150, docs/stability-2d.md section 4) and
+      numerics.bounds_tolerance = 5e-3 (f leaves [0, 1] by ~4e-3 under the lid after the
+      overturn, docs/instability-2d.md section 6); every other scene: 1e-3 and 1e-3;
+    * the box: a chord Newton, numerics.jacobian_lag = 10 (binary) or 3 (three species or more)
+      with jacobian_lag_persists = true (with fresh Jacobians a box step costs minutes,
+      docs/box-3d.md section 5); the column and the cross-section: 1 and false.
+    """
+    kind, n = merged["domain"]["kind"], len(merged["mixture"]["names"])
+    overturns = kind != "column" and merged["mixture"]["initial"] == "light-near-base"
+    for key, values in MODEL_DEFAULTS.items():
+        sec, k = key.split(".")
+        if isinstance(merged[sec][k], str) and merged[sec][k] != "auto":
+            raise ConfigError(key, f'must be "auto" or {_AUTO_RANGES[key]} '
+                                   f"(got {merged[sec][k]!r})")
+        if merged[sec][k] != "auto":
+            continue
+        scene = "overturn" if overturns and "overturn" in values else kind
+        pair = values.get(scene) if scene != "column" else None
+        merged[sec][k] = values["column"] if pair is None else pair[0 if n <= 2 else 1]
 
 
 def warn_low_pressure_floor(cfg: Config) -> None:
@@ -478,7 +523,7 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.snes_max_it", 1, 1000, integer=True)
     _num(merged, "numerics.jacobian_lag", 1, 100, integer=True)
     if not isinstance(merged["numerics"]["jacobian_lag_persists"], bool):
-        raise ConfigError("numerics.jacobian_lag_persists", "must be true or false")
+        raise ConfigError("numerics.jacobian_lag_persists", 'must be true, false or "auto"')
     _choice(merged, "numerics.linear_solver")
     _num(merged, "numerics.quadrature_degree", 0, 12, integer=True)
     if nu["linear_solver"].startswith("schur") and merged["domain"]["kind"] == "column":

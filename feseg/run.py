@@ -38,7 +38,7 @@ import feseg
 from feseg.fem.newton import reason_name
 from feseg.models.base import Model
 from feseg.models.column import ChuteModel
-from feseg.models.initial import InventoryWarning
+from feseg.models.initial import InventoryWarning, Profile
 from feseg.parallel import OutputError, SimulationError, on_root
 from feseg.params import Config, ConfigError
 from feseg.stepping import checkpoint
@@ -177,13 +177,17 @@ def simulate(
     prefix: str = "feseg_chute_",
     model_class: type[Model] | None = None,
     on_attempt=None,
+    initial_profile: Profile | None = None,
 ) -> Result:
     """Run the model described by ``cfg`` from ``numerics.t_start`` to ``t_end``; write outputs
     to ``outdir`` (if given).
 
     ``stop_after_steps`` ends the run early (used by the tests to emulate a killed run);
     ``model_class`` replaces :class:`~feseg.models.column.ChuteModel` (instrumented subclasses);
-    ``on_attempt(t_n, dt, attempt)`` is called after every step attempt.
+    ``on_attempt(t_n, dt, attempt)`` is called after every step attempt; if it returns True
+    the run ends there, before the attempt is taken (the hybrid run's switch);
+    ``initial_profile`` (:class:`feseg.models.initial.Profile`) is the initial state in place of
+    the config's (the hybrid run's column starts from the section's width average in memory).
     """
     nu = cfg.sections["numerics"]
     stats = RunStats()
@@ -192,7 +196,7 @@ def simulate(
     stats.setup_s = time.perf_counter() - tic0
     outdir = _prepare_outdir(outdir, comm)
     stepper = Stepper(model, nu, reason_name)
-    h0 = model.set_initial_state(cfg)
+    h0 = model.set_initial_state(cfg, initial_profile)
     ck_path = outdir / "checkpoint.h5" if outdir is not None else None
     t_start, dt, resume_t, avg_acc = nu["t_start"], nu["dt"], None, {}
     last_dt = dt
@@ -271,8 +275,8 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
         a = stepper.attempt(hist, dt)
         stats.newton_its += a.its
         stats.linear_its += a.lits
-        if on_attempt is not None:
-            on_attempt(t, dt, a)
+        if on_attempt is not None and on_attempt(t, dt, a):
+            break
         if a.why is not None:
             bounds_cuts = [*bounds_cuts, a.violation] if a.why.startswith("f outside") else []
             _spatial_undershoot(bounds_cuts, t, dt)

@@ -168,6 +168,54 @@ def test_plane_rtol_rejects_words_other_than_auto(tmp_path):
         load_config(p, {"domain.kind": "cross-section", "numerics.plane_rtol": "tight"})
 
 
+LNB = {"mixture.initial": "light-near-base"}
+TERNARY = {"mixture.names": ["a", "b", "c"], "mixture.density_ratios": [1.0, 2.0, 3.0],
+           "mixture.composition": [0.34, 0.33, 0.33]}
+
+
+@pytest.mark.parametrize("over, expected", [
+    # (rheology.pressure_min, numerics.bounds_tolerance, jacobian_lag, jacobian_lag_persists)
+    ({}, (1e-3, 1e-3, 1, False)),                                     # the column
+    (LNB, (1e-3, 1e-3, 1, False)),                                    # a column does not overturn
+    ({"domain.kind": "cross-section"}, (1e-3, 1e-3, 1, False)),       # mixed: no overturn
+    ({"domain.kind": "cross-section", **LNB}, (0.5, 5e-3, 1, False)),
+    ({"domain.kind": "cross-section", **LNB, **TERNARY}, (1.0, 5e-3, 1, False)),
+    ({"domain.kind": "box"}, (1e-3, 1e-3, 10, True)),
+    ({"domain.kind": "box", **LNB}, (0.5, 5e-3, 10, True)),
+    ({"domain.kind": "box", **LNB, **TERNARY}, (1.0, 5e-3, 3, True)),
+    ({"domain.kind": "box", **LNB, "rheology.pressure_min": 0.7, "numerics.jacobian_lag": 1,
+      "numerics.jacobian_lag_persists": False, "numerics.bounds_tolerance": 2e-2},
+     (0.7, 2e-2, 1, False)),                                          # a value is kept
+])
+def test_model_defaults_resolve_per_model_and_start(tmp_path, over, expected):
+    """The "auto" defaults take the values that carry each scene (docs: README's key table):
+    the light-near-base cross-section and box overturn under a lid in tension (floor 0.5, 1.0
+    with three species, bounds 5e-3), the box steps with a chord Newton; the resolved numbers are
+    what config.toml keeps, and reading it back gives the same configuration."""
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    cfg = load_config(p, over)
+    keys = ("rheology.pressure_min", "numerics.bounds_tolerance", "numerics.jacobian_lag",
+            "numerics.jacobian_lag_persists")
+    assert tuple(cfg[k] for k in keys) == expected
+    back = tmp_path / "resolved.toml"
+    back.write_text(cfg.to_toml())
+    assert load_config(back).sections == cfg.sections
+
+
+@pytest.mark.parametrize("key, value, allowed", [
+    ("rheology.pressure_min", "low", r"a number in \(0, 1\]"),
+    ("numerics.bounds_tolerance", "loose", r"a number in \[0, 0.5\]"),
+    ("numerics.jacobian_lag", "often", r"an integer in \[1, 100\]"),
+    ("numerics.jacobian_lag_persists", "yes", "true or false"),
+])
+def test_model_defaults_reject_words_other_than_auto(tmp_path, key, value, allowed):
+    p = tmp_path / "c.toml"
+    p.write_text(BASE)
+    with pytest.raises(ConfigError, match=rf'{key}: must be "auto" or {allowed}'):
+        load_config(p, {key: value})
+
+
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "demos" / "configs").glob("*.toml"))
 
 

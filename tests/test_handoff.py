@@ -10,6 +10,7 @@ import pytest
 
 from feseg.handoff import simulate_hybrid
 from feseg.io.output import read_csv
+from feseg.models.column import ChuteModel
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
 
@@ -51,6 +52,17 @@ def test_hybrid_hands_off_without_a_jump_and_ends_where_the_column_ends(tmp_path
         assert abs(first[f"mean_f_{n}"] - sec[f"mean_f_{n}"]) < 1e-10
     assert first["v_avg"] == pytest.approx(sec["v_avg"], rel=1e-8)
     assert sec["ke_plane"] > 0 and max(sec["amp_light_1"], sec["amp_heavy_1"]) < 0.05
+    # the section's run ended at the switch (no exception: its Result is returned); the column
+    # started in memory from the state its config.toml names in the CSV files, which give the
+    # same start to their 12 digits
+    assert res.section.t < res.t_switch and res.section.rows[-1]["t"] <= res.t_switch
+    cfg_col = load_config(out / "column" / "config.toml")
+    assert cfg_col["mixture.initial"].endswith("handoff_profile.csv")
+    m = ChuteModel(cfg_col, MPI.COMM_SELF, prefix="hyb_csv_")
+    m.set_height(m.set_initial_state(cfg_col))
+    from_csv = m.scalars(m.w.x.array)
+    for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "mean_f_light"):
+        assert from_csv[key] == pytest.approx(first[key], rel=1e-10, abs=1e-12), key
     hyb = read_csv(out / "hybrid.csv")
     assert np.all(np.diff(hyb["t"]) > 0) and set(hyb["dimension"]) == {1.0, 2.0}
     assert np.all(hyb["dimension"][hyb["t"] > res.t_switch] == 1.0)

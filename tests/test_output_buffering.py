@@ -71,6 +71,14 @@ def test_serial_xdmf_is_what_dolfinx_writes(tmp_path, monkeypatch, case):
     for k, (v, dtype, shape) in b.items():
         assert (a[k][1], a[k][2]) == (dtype, shape), k
         np.testing.assert_array_equal(a[k][0], v, err_msg=k)
+    if case == "section":  # ParaView's X = z (0..W), Y = y (0..h): the base at the bottom
+        X = a["Mesh/mesh_0/geometry"][0]
+        assert X.shape[1] == 2
+        assert np.isclose(X[:, 0].max(), load_config(cfg)["domain.width"])
+        assert np.isclose(X[:, 1].max(), load_config(cfg)["chute.h_min"], rtol=0.05)
+        u = a[max((k for k in a if k.startswith("Function/u/")),
+                  key=lambda k: float(k.rsplit("/", 1)[1].replace("_", ".")))][0]  # the last
+        assert u[:, 2].max() <= 0.0 < -u[:, 2].min()  # Z = -x: the downslope flow is -u_Z
 
 
 def _on_disk(out) -> tuple[np.ndarray, np.ndarray, int, int]:

@@ -299,9 +299,9 @@ def column_evolution(cfg: Config, t_end: float, dt_max: float | None = None,
     class _Recording(ChuteModel):
         """The column, keeping its initial state."""
 
-        def set_initial_state(self, c: Config) -> float:
+        def set_initial_state(self, c: Config, profile=None) -> float:
             """As :meth:`ChuteModel.set_initial_state`, and store (t_start, x_0, h_0)."""
-            h = super().set_initial_state(c)
+            h = super().set_initial_state(c, profile)
             states.append(ColumnState(c["numerics.t_start"], self.w.x.array.copy(), h))
             return h
 

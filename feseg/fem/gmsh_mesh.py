@@ -29,7 +29,7 @@ from dolfinx import mesh
 
 __all__ = ["MESHES_DIR", "box", "builders", "section"]
 
-MESHES_DIR = Path(__file__).resolve().parents[1] / "meshes"
+MESHES_DIR = Path(__file__).resolve().parents[2] / "meshes"
 _loaded: dict[str, ModuleType] = {}
 
 

@@ -34,7 +34,7 @@ class Model(SteppedModel, RecordedModel, Protocol):
     W: fem.FunctionSpace
     fluctuations: Any  # :class:`feseg.physics.fluctuations.Fluctuations`, or None
 
-    def set_initial_state(self, cfg: Config) -> float: ...
+    def set_initial_state(self, cfg: Config, profile: Any = None) -> float: ...
     def nodal_width_average(self, state: np.ndarray | None = None) -> dict | None: ...
 
 
@@ -44,6 +44,10 @@ class ModelBase:
 
     #: does the model resolve the light-near-base overturn (no stratification warning)?
     captures_overturning = False
+
+    #: ParaView's (X, Y, Z) in the XDMF frames (:class:`feseg.stepping.recorder.RecordedModel`);
+    #: None: the mesh's own coordinates and the velocity as it is
+    paraview_frame = None
 
     #: the grains' stochastic species flux (:mod:`feseg.physics.fluctuations`); None: deterministic
     fluctuations = None

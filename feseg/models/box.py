@@ -64,6 +64,7 @@ class BoxModel(CrossSectionModel):
     """The cross-section's model on the 3D periodic box (module docstring)."""
 
     MESH_AXES = MESH_AXES
+    paraview_frame = None  # (x, y, z) as they are: Y = y up, the base at the bottom
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
                  prefix: str = "feseg_box_", source=None,

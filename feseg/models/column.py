@@ -135,24 +135,25 @@ class ChuteModel(ModelBase):
         self.snes = self.problem.solver
         self._build_diagnostics(dx)
 
-    def set_initial_state(self, cfg: Config) -> float:
-        """Write the initial v, f, sigma into ``w``; returns the initial layer height (a CSV
-        profile whose inventory differs from mixture.composition warns, InventoryWarning)."""
+    def set_initial_state(self, cfg: Config, profile: initial.Profile | None = None) -> float:
+        """Write the initial v, f, sigma into ``w`` (of the config, or of ``profile``); returns
+        the initial layer height (a profile whose inventory differs from mixture.composition
+        warns, InventoryWarning)."""
         W = self.W
-        h = initial.initial_height(cfg)
+        h = initial.initial_height(cfg, profile)
         self.set_height(h)
         arr = self.w.x.array
         Vu, mu = W.sub(0).collapse()
         fu = fem.Function(Vu)
-        fu.interpolate(lambda x: initial.initial_velocity(cfg, x[0], h)[None, :])
+        fu.interpolate(lambda x: initial.initial_velocity(cfg, x[0], h, profile)[None, :])
         arr[mu] = fu.x.array
         comp = np.asarray(cfg["mixture.composition"])
         if self.comm.rank == 0:
-            initial.check_profile_inventory(cfg)
+            initial.check_profile_inventory(cfg, profile)
         if self.N > 1:
             Vf, mf = W.sub(1).collapse()
             ff = fem.Function(Vf)
-            ff.interpolate(lambda x: initial.concentrations(cfg, x[0], h)[:-1])
+            ff.interpolate(lambda x: initial.concentrations(cfg, x[0], h, profile)[:-1])
             arr[mf] = ff.x.array
         Vp, mp = W.sub(W.num_sub_spaces - 1).collapse()
         fp = fem.Function(Vp)

@@ -6,6 +6,9 @@
   s(y) = 1 / (1 + exp(-(y - y_k) / w)) of width w = ``mixture.interface_width`` (w = 0: steps);
 * a CSV path with columns y, f_1..f_N (header row optional), interpolated linearly in y/y_max.
 
+A :class:`Profile` given to a model in memory (the hand-off of :mod:`feseg.handoff`) stands in
+for both CSV files: its f and v_x are interpolated as theirs would be, without the files.
+
 Velocity: ``rest`` (v = 0), ``bagnold``, the steady monodisperse profile
 v(y) = (2/3) I_theta sqrt(phi g cos(theta) (1 - a tan(theta))) [h^1.5 - (h - y)^1.5], or a CSV
 y, v_x (a width-averaged cross-section's, the hand-off of :mod:`feseg.handoff`), interpolated
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +49,26 @@ def layered(y: np.ndarray, h: float, composition: np.ndarray, order: np.ndarray,
     return f / f.sum(axis=0)
 
 
+@dataclass(frozen=True)
+class Profile:
+    """An initial state as a table in y: f (N, n) and v_x at the levels y (increasing, the last
+    the layer height), as the two CSV files of ``mixture.initial`` and
+    ``mixture.initial_velocity`` hold it."""
+
+    y: np.ndarray
+    f: np.ndarray
+    v_x: np.ndarray
+
+    @classmethod
+    def from_average(cls, prof: dict[str, np.ndarray], names: list[str]) -> Profile:
+        """From a width average {y, v_x, f_<name>} (:meth:`nodal_width_average`): the
+        round-off excursions outside [0, 1] clipped and each level rescaled to sum 1, as
+        :func:`feseg.io.output.write_profile_csv` writes it."""
+        f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
+        return cls(np.asarray(prof["y"], float), f / f.sum(axis=0),
+                   np.asarray(prof["v_x"], float))
+
+
 def read_profile(path: str | Path, n_species: int) -> tuple[np.ndarray, np.ndarray]:
     """Read a CSV y, f_1..f_N; returns (y, f (N, n)). Raises ConfigError if unreadable."""
     try:
@@ -71,7 +95,12 @@ def read_profile(path: str | Path, n_species: int) -> tuple[np.ndarray, np.ndarr
 def profile_inventory(path: str | Path, n_species: int) -> np.ndarray:
     """Depth-mean f_i of a CSV profile (its inventory at uniform phi), by the trapezoid rule
     over y / y_max in [0, 1] (the profile is rescaled so that its largest y is the surface)."""
-    y, f = read_profile(path, n_species)
+    return table_inventory(*read_profile(path, n_species))
+
+
+def table_inventory(y: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Depth-mean f_i (N,) of a table f (N, n) at the levels y, by the trapezoid rule over
+    y / y_max in [0, 1], f(0) the first level's (:func:`profile_inventory`)."""
     s = np.concatenate([[0.0], y / y.max()])
     f = np.concatenate([f[:, :1], f], axis=1)  # f(0) = the first row's value
     f = f / f.sum(axis=0)
@@ -82,13 +111,15 @@ class InventoryWarning(UserWarning):
     """A CSV initial profile whose inventory differs from ``mixture.composition``."""
 
 
-def check_profile_inventory(cfg: Config) -> None:
-    """Warn (InventoryWarning) if a CSV initial profile's depth-mean inventory differs from
-    ``mixture.composition`` by more than 1e-3; the profile's is the one used."""
-    if cfg["mixture.initial"] in KINDS:
+def check_profile_inventory(cfg: Config, profile: Profile | None = None) -> None:
+    """Warn (InventoryWarning) if a CSV initial profile's (or ``profile``'s) depth-mean
+    inventory differs from ``mixture.composition`` by more than 1e-3; the profile's is the one
+    used."""
+    if profile is None and cfg["mixture.initial"] in KINDS:
         return
     comp = np.asarray(cfg["mixture.composition"])
-    inv = profile_inventory(cfg["mixture.initial"], cfg.n_species)
+    inv = (table_inventory(profile.y, profile.f) if profile is not None
+           else profile_inventory(cfg["mixture.initial"], cfg.n_species))
     if np.abs(inv - comp).max() > 1e-3:
         warnings.warn(
             f"mixture.initial: the profile's inventory {np.round(inv, 4).tolist()} differs "
@@ -96,8 +127,11 @@ def check_profile_inventory(cfg: Config) -> None:
             InventoryWarning, stacklevel=3)
 
 
-def concentrations(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
-    """Initial f_i(y) for all N species, shape (N, len(y))."""
+def concentrations(cfg: Config, y: np.ndarray, h: float,
+                   profile: Profile | None = None) -> np.ndarray:
+    """Initial f_i(y) for all N species, shape (N, len(y)) (from ``profile`` if given)."""
+    if profile is not None:
+        return _interpolated(y, h, profile.y, profile.f)
     mix = cfg.sections["mixture"]
     comp = np.asarray(mix["composition"])
     kind = mix["initial"]
@@ -109,7 +143,12 @@ def concentrations(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
         if kind == "heavy-near-base":
             order = order[::-1]
         return layered(y, h, comp, order, mix["interface_width"])
-    yd, fd = read_profile(kind, N)
+    return _interpolated(y, h, *read_profile(kind, N))
+
+
+def _interpolated(y: np.ndarray, h: float, yd: np.ndarray, fd: np.ndarray) -> np.ndarray:
+    """The table fd (N, n) at the levels yd, linear in y / y_max, at y of a layer of height h;
+    each point rescaled to sum 1."""
     s = y / h * yd.max()
     f = np.array([np.interp(s, yd, fi) for fi in fd])
     return f / f.sum(axis=0)
@@ -146,9 +185,11 @@ def read_velocity(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return raw[:, 0], raw[:, 1]
 
 
-def initial_height(cfg: Config) -> float:
+def initial_height(cfg: Config, profile: Profile | None = None) -> float:
     """The initial layer height: h_min; h_min phi_max / phi_theta for a Bagnold start of a
-    dilatant layer; the largest y of a velocity CSV."""
+    dilatant layer; the largest y of a velocity CSV (or of ``profile``)."""
+    if profile is not None:
+        return float(profile.y[-1])
     vel = cfg["mixture.initial_velocity"]
     if vel == "bagnold" and cfg["numerics.layer_height"] == "dilatant":
         _, phi, _ = steady_state(cfg)
@@ -158,8 +199,12 @@ def initial_height(cfg: Config) -> float:
     return cfg["chute.h_min"]
 
 
-def initial_velocity(cfg: Config, y: np.ndarray, h: float) -> np.ndarray:
-    """u_x(y) of the initial state on [0, h]: rest, Bagnold, or a CSV in y / y_max."""
+def initial_velocity(cfg: Config, y: np.ndarray, h: float,
+                     profile: Profile | None = None) -> np.ndarray:
+    """u_x(y) of the initial state on [0, h]: rest, Bagnold, or a CSV (or ``profile``) in
+    y / y_max."""
+    if profile is not None:
+        return np.interp(y / h, profile.y / profile.y[-1], profile.v_x)
     vel = cfg["mixture.initial_velocity"]
     if vel == "rest":
         return 0.0 * y

@@ -93,6 +93,9 @@ class CrossSectionModel(ModelBase):
 
     captures_overturning = True
     MESH_AXES = MESH_AXES
+    #: the frames in ParaView: X = z, Y = y (the base at the bottom of the default view),
+    #: Z = -x (right-handed: the viewer looks downslope), u written as (u_z, u_y, -u_x)
+    paraview_frame = ((1, 0), (2, 1, 0), (1.0, 1.0, -1.0))
 
     def __init__(self, cfg: Config, comm: MPI.Comm = MPI.COMM_WORLD,
                  prefix: str = "feseg_section_", source=None,
@@ -334,21 +337,21 @@ class CrossSectionModel(ModelBase):
         self.msh.geometry.x[:, self.iy] = self._x_ref * (h / self.h_ref)
         self.h = h
 
-    def set_initial_state(self, cfg: Config) -> float:
-        """u_x at rest, Bagnold or from a CSV (:func:`feseg.models.initial.initial_velocity`),
-        lithostatic p, f_i(y - eta(z)) with the perturbation eta; returns the initial layer
-        height."""
-        h = initial.initial_height(cfg)
+    def set_initial_state(self, cfg: Config, profile: initial.Profile | None = None) -> float:
+        """u_x at rest, Bagnold or from a CSV (:func:`feseg.models.initial.initial_velocity`)
+        or ``profile``, lithostatic p, f_i(y - eta(z)) with the perturbation eta; returns the
+        initial layer height."""
+        h = initial.initial_height(cfg, profile)
         self.set_height(h)
         arr = self.w.x.array
         Vu, mu = self.W.sub(0).collapse()
         fu = fem.Function(Vu)
-        fu.interpolate(lambda x: np.vstack([initial.initial_velocity(cfg, x[self.iy], h),
+        fu.interpolate(lambda x: np.vstack([initial.initial_velocity(cfg, x[self.iy], h, profile),
                                             0 * x[0], 0 * x[0]]))
         arr[mu] = fu.x.array
         comp = np.asarray(cfg["mixture.composition"])
         if self.comm.rank == 0:
-            initial.check_profile_inventory(cfg)
+            initial.check_profile_inventory(cfg, profile)
         rho = 6.0 / math.pi * float(np.dot(comp, self.masses))
         a0 = float(rheology.anisotropy(0.0, cfg["rheology.anisotropy"],
                                        cfg["rheology.a_constant"]))
@@ -361,7 +364,8 @@ class CrossSectionModel(ModelBase):
             Vf, mf = self.W.sub(2).collapse()
             ff = fem.Function(Vf)
             ff.interpolate(lambda x: initial.concentrations(
-                cfg, np.clip(x[self.iy] - self.interface_displacement(x), 0.0, h), h)[:-1])
+                cfg, np.clip(x[self.iy] - self.interface_displacement(x), 0.0, h), h,
+                profile)[:-1])
             arr[mf] = ff.x.array
         self.w.x.scatter_forward()
         return h

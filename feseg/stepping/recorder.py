@@ -16,11 +16,12 @@ does not gather the f profile of a diagnostics row unless the stratification che
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -132,6 +133,9 @@ class RecordedModel(Protocol):
     masses: list[float]
     xi: Any  # the profiles' relative heights y / h (rank 0)
     captures_overturning: bool
+    #: ParaView's (X, Y, Z) of the frames: (geometry columns, vector components, their signs),
+    #: or None for the mesh's own axes
+    paraview_frame: tuple[tuple[int, ...], tuple[int, ...], tuple[float, ...]] | None
 
     def set_height(self, h: float) -> None: ...
     def diagnostic_columns(self) -> list[str]: ...
@@ -276,26 +280,54 @@ class Recorder:
         msh, name = self.model.msh, self.model.msh.name
         grid = f"mesh_{self.frames}"
         msh.name = grid
-        try:
-            self.xdmf.write_mesh(msh)
-        finally:
-            msh.name = name
-        xpath = f"/Xdmf/Domain/Grid[@GridType='Uniform'][@Name='{grid}']"
-        for fn in self.model.xdmf_fields():
-            self.xdmf.write_function(fn, tk, mesh_xpath=xpath)
+        fields = self.model.xdmf_fields()
+        with self._in_paraview_frame(msh.geometry.x, fields):
+            try:
+                self.xdmf.write_mesh(msh)
+            finally:
+                msh.name = name
+            xpath = f"/Xdmf/Domain/Grid[@GridType='Uniform'][@Name='{grid}']"
+            for fn in fields:
+                self.xdmf.write_function(fn, tk, mesh_xpath=xpath)
         self.frames += 1
+
+    @contextlib.contextmanager
+    def _in_paraview_frame(self, x: np.ndarray, fields: list[Any]) -> Iterator[None]:
+        """The mesh nodes ``x`` and the 3-vector ``fields`` in ParaView's axes
+        (``model.paraview_frame``) while DOLFINx's writer reads them; restored after."""
+        frame = self.model.paraview_frame
+        if frame is None:
+            yield
+            return
+        cols, comps, signs = frame
+        vectors = [fn.x.array.reshape(-1, 3) for fn in fields
+                   if fn.function_space.dofmap.index_map_bs == 3]
+        saved_x, saved_v = x[:, : len(cols)].copy(), [v.copy() for v in vectors]
+        x[:, : len(cols)] = saved_x[:, list(cols)]
+        for v, old in zip(vectors, saved_v, strict=True):
+            v[:] = old[:, list(comps)] * np.asarray(signs)
+        try:
+            yield
+        finally:
+            x[:, : len(cols)] = saved_x
+            for v, old in zip(vectors, saved_v, strict=True):
+                v[:] = old
 
     def _queue_frame(self, tk: float) -> None:
         """A frame of a serial run: nodal values and geometry copied into the XDMF buffer."""
         cell, topology, perms = self._layout
         x = self.model.msh.geometry.x
-        geometry = x[:, :3 if self.model.msh.geometry.dim == 3 else 2].copy()
+        frame = self.model.paraview_frame
+        geometry = (x[:, :3 if self.model.msh.geometry.dim == 3 else 2] if frame is None
+                    else x[:, list(frame[0])]).copy()
         fields = []
         for fn in self.model.xdmf_fields():
             perm, bs = perms[fn.name]
             v = fn.x.array.reshape(-1, bs)[perm]
             if bs == 2:  # XDMF vectors have three components
                 v = np.hstack([v, np.zeros((v.shape[0], 1))])
+            if bs == 3 and frame is not None:
+                v = v[:, list(frame[1])] * np.asarray(frame[2])
             fields.append((fn.name, v))
         grid = f"mesh_{self.frames}"
         self._on_root(lambda: self.fields.write_frame(grid, cell, topology, geometry, tk,
