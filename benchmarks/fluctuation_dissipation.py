@@ -78,8 +78,8 @@ class Recorded(CrossSectionModel):
 
         self.fluctuations.apply = recording
 
-    def set_initial_state(self, cfg):
-        h = super().set_initial_state(cfg)
+    def set_initial_state(self, cfg, profile=None):
+        h = super().set_initial_state(cfg, profile)
         Mr, P = periodic_mass(self)
         L = np.linalg.cholesky(np.linalg.inv(Mr))
         z = np.random.default_rng(2024).standard_normal(Mr.shape[0])

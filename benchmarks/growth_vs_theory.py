@@ -300,7 +300,7 @@ def _seeded_class(c: Case, stab: FourierStability, mode: Mode, eps: float, h0: f
             """-R(w0; v) with u_t = f_t = 0 (:func:`_frozen_base_force`)."""
             return _frozen_base_force(model, tests)
 
-        def set_initial_state(self, cfg: Config) -> float:
+        def set_initial_state(self, cfg: Config, profile=None) -> float:
             """w0(y) + eps (w_c(y) cos kz + w_s(y) sin kz) at h(t0); returns h(t0)."""
             return _set_seeded_state(self, stab, mode, eps, k, h0, c.frozen)
 
