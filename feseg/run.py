@@ -206,7 +206,8 @@ def simulate(
         attrs, hist = checkpoint.read(ck_path, model.W, comm, cfg, stepper.q_max)
         for k in ("steps", "newton_its", "linear_its", "rejected"):
             setattr(stats, k, int(attrs[k]))
-        dt, stepper.err_prev, last_dt = attrs["dt"], attrs["ctrl_err_prev"], attrs["ctrl_last_dt"]
+        dt, last_dt = attrs["dt"], attrs["ctrl_last_dt"]
+        stepper.resume(attrs["ctrl_err_prev"])
         resume_t = hist.newest.t
         if comm.rank == 0:
             avg_acc = checkpoint.read_avg_acc(ck_path)
@@ -215,8 +216,7 @@ def simulate(
         hist.push(State(t_start, model.w.x.array.copy(), h0))
     model.set_height(hist.newest.h)
     model.w.x.array[:] = hist.newest.x
-    rec = Recorder(model, cfg, outdir, comm, stats, t_start, resume_t, avg_acc)
-    rec.last_dt = last_dt
+    rec = Recorder(model, cfg, outdir, comm, stats, t_start, resume_t, avg_acc, last_dt)
     prog = _Progress(comm, cfg["output.progress_every_s"] if progress else 0.0, t_start,
                      nu["t_end"])
 
@@ -287,7 +287,7 @@ def _loop(model, cfg: Config, comm: MPI.Comm, stepper: Stepper, hist: History, r
             continue
         consecutive, bounds_cuts = 0, []
         stats.steps += 1
-        rec.last_dt = dt
+        rec.step_accepted(dt)
         hist.push(a.state)
         t = a.state.t
         stats.solve_s = time.perf_counter() - tic - stats.output_s

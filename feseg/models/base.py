@@ -10,6 +10,8 @@ pictures, no fluctuations); :func:`grade_towards_surface` grades every model's m
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any, Protocol
 
 from mpi4py import MPI
@@ -57,6 +59,18 @@ class ModelBase:
 
     #: how many solves were retried so far
     fresh_jacobian_retries = 0
+
+    @contextlib.contextmanager
+    def state_at(self, state: np.ndarray, h: float) -> Iterator[None]:
+        """The evaluation state ``w_tmp`` = ``state`` on the grid at height h, for the outputs
+        evaluated within (scalars, profiles, frames); the grid's own height after."""
+        h_save = self.h
+        self.set_height(h)
+        self.w_tmp.x.array[:] = state
+        try:
+            yield
+        finally:
+            self.set_height(h_save)
 
     def begin_attempt(self, hist: Any) -> None:
         """Before each step attempt: coefficients lagged on the accepted history; none."""

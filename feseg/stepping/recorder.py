@@ -128,8 +128,6 @@ class RecordedModel(Protocol):
     """What :class:`Recorder` needs from a model (:class:`feseg.models.base.Model`)."""
 
     msh: Any
-    w_tmp: Any
-    h: float
     masses: list[float]
     xi: Any  # the profiles' relative heights y / h (rank 0)
     captures_overturning: bool
@@ -137,7 +135,7 @@ class RecordedModel(Protocol):
     #: or None for the mesh's own axes
     paraview_frame: tuple[tuple[int, ...], tuple[int, ...], tuple[float, ...]] | None
 
-    def set_height(self, h: float) -> None: ...
+    def state_at(self, state: np.ndarray, h: float) -> contextlib.AbstractContextManager: ...
     def diagnostic_columns(self) -> list[str]: ...
     def scalars(self, state: np.ndarray | None = None) -> dict[str, float]: ...
     def profiles(self, state: np.ndarray | None = None,
@@ -150,7 +148,10 @@ class Recorder:
     """Evaluates the scheduled events on interpolated states and writes them."""
 
     def __init__(self, model: RecordedModel, cfg: Config, outdir: Path | None, comm: MPI.Comm,
-                 stats: RunStats, t_start: float, resume_t: float | None, avg_acc: dict):
+                 stats: RunStats, t_start: float, resume_t: float | None, avg_acc: dict,
+                 last_dt: float | None = None):
+        """``last_dt``: the size of the last accepted step (a resumed run's; the ``dt`` column
+        of the rows), by default numerics.dt."""
         self.model, self.cfg, self.outdir, self.comm, self.stats = model, cfg, outdir, comm, stats
         self.names = cfg.names
         self._f_fields = [f"f_{n}" for n in self.names]
@@ -165,7 +166,7 @@ class Recorder:
         self.n_avg = {k: sum(1 for e in self.events if e[1] == "avg" and e[2] == k)
                       for k in range(len(self.prof_times))}
         self.rows: list[dict] = []
-        self.last_dt = cfg["numerics.dt"]
+        self.last_dt = cfg["numerics.dt"] if last_dt is None else last_dt
         self.warned = False
         self.csv = self.store = self.xdmf = self.fields = None
         self._flushed = time.perf_counter()
@@ -222,7 +223,7 @@ class Recorder:
         if self.ev_i >= len(events) or events[self.ev_i][0] > t_hi + 1e-9:
             return
         tt = time.perf_counter()
-        h_save, s = model.h, None
+        s = None
         try:
             while self.ev_i < len(events) and events[self.ev_i][0] <= t_hi + 1e-9:
                 tk, kind, k = events[self.ev_i]
@@ -231,29 +232,26 @@ class Recorder:
                     continue
                 if s is None or s.t != tk:
                     s = hist.polynomial(tk)
-                    model.set_height(s.h)
-                model.w_tmp.x.array[:] = s.x
-                self._event(tk, kind, k, s.h)
+                with model.state_at(s.x, s.h):
+                    self._event(tk, kind, k, s.h)
         finally:
-            model.set_height(h_save)
             self.stats.output_s += time.perf_counter() - tt
 
     def emit(self, tk: float, kind: str, k: int, state: np.ndarray, hk: float) -> None:
-        """Evaluate one output event on ``state`` at grid height ``hk`` (timed as output; the
-        grid height is restored afterwards)."""
+        """Evaluate one output event on ``state`` at grid height ``hk`` (timed as output)."""
         tt = time.perf_counter()
-        model = self.model
-        h_save = model.h
-        model.set_height(hk)
-        model.w_tmp.x.array[:] = state
         try:
-            self._event(tk, kind, k, hk)
+            with self.model.state_at(state, hk):
+                self._event(tk, kind, k, hk)
         finally:
-            model.set_height(h_save)
             self.stats.output_s += time.perf_counter() - tt
 
+    def step_accepted(self, dt: float) -> None:
+        """The size of the step just accepted (the ``dt`` column of the next rows)."""
+        self.last_dt = dt
+
     def _event(self, tk: float, kind: str, k: int, hk: float) -> None:
-        """One output event on the state in ``model.w_tmp``, the grid at height ``hk``."""
+        """One output event on the model's evaluation state (:meth:`RecordedModel.state_at`)."""
         if kind == "diag":
             self._diag_row(tk, hk)
         elif kind in ("raw", "avg"):

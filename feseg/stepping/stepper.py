@@ -141,6 +141,11 @@ class Stepper:
         self.adaptive = nu["adaptive"]
         self.err_prev = 1.0
 
+    def resume(self, err_prev: float) -> None:
+        """Go on with the controller's memory of a checkpointed run: the last accepted step's
+        error estimate (the PI controller's previous error)."""
+        self.err_prev = float(err_prev)
+
     def order(self, hist: History) -> int:
         """The BDF order q the stored history supports (1 on the first step)."""
         return max(1, min(self.q_max, len(hist.states) - 1))
