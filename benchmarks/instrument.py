@@ -28,13 +28,13 @@ from mpi4py import MPI
 import numpy as np
 
 import feseg.run as frun
+from benchmarks import BINARY
 from feseg.models.column import ChuteModel
 from feseg.params import load_config
 
 MAIN_CASE = {
     "chute": {"theta_deg": 25.0},
-    "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                "composition": [0.5, 0.5], "initial": "mixed"},
+    "mixture": {**BINARY, "initial": "mixed"},
     "output": {"progress_every_s": 0.0, "xdmf_every": 1e9, "checkpoint_every": 1e9,
                "profile_average": False, "profile_times": []},
 }

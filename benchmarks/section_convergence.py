@@ -46,7 +46,7 @@ from mpi4py import MPI
 
 import numpy as np
 
-from benchmarks import STUDY_CONTROLLER
+from benchmarks import BINARY, STUDY_CONTROLLER
 from feseg.params import load_config
 from feseg.run import Interrupted, SimulationError, simulate
 
@@ -60,8 +60,7 @@ def case(ny: int, nz: int, stabilisation: str, velocity: str = "rest") -> dict:
     (``mixture.initial_velocity``: "rest" or "bagnold")."""
     return {
         "domain": {"kind": "cross-section", "width": 20.0},
-        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                    "composition": [0.5, 0.5], "initial": "light-near-base",
+        "mixture": {**BINARY, "initial": "light-near-base",
                     "interface_width": 2.0, "initial_velocity": velocity,
                     "perturbation": {"amplitude": 0.5, "mode": 1}},
         "rheology": {"pressure_min": 0.5},

@@ -32,6 +32,7 @@ from mpi4py import MPI
 import numpy as np
 
 import feseg.run as frun
+from benchmarks import BINARY
 from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
 
@@ -41,8 +42,7 @@ RESULTS = Path(__file__).parent / "results"
 #: a 2 d interface (resolved by 2 d cells), a mode-1 displacement of 0.5 d, p_min = 0.5
 BASE = {
     "domain": {"kind": "cross-section", "width": 20.0},
-    "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                "composition": [0.5, 0.5], "initial": "light-near-base",
+    "mixture": {**BINARY, "initial": "light-near-base",
                 "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
     "rheology": {"pressure_min": 0.5},
     # plane_rtol 0: the step controller of these results (benchmarks.STUDY_CONTROLLER)

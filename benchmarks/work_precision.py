@@ -57,6 +57,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import BINARY
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 CSV_PATH = RESULTS / "work_precision.csv"
@@ -71,8 +73,7 @@ PEER_EPS = 1e-5  # the peer's |gdot| regularisation, set to feseg's rheology.she
 
 MAIN_CASE = {
     "chute": {"theta_deg": 25.0},
-    "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                "composition": [0.5, 0.5], "initial": "mixed"},
+    "mixture": {**BINARY, "initial": "mixed"},
 }
 REFERENCE = {"solver": "feseg", "cells": 1600, "degree": 2, "integrator": "bdf2",
              "adaptive": True, "tol": 1e-6}

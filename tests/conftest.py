@@ -6,6 +6,7 @@ import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 from mpi4py import MPI
 
 import pytest
+from helpers import BINARY
 
 
 def pytest_runtest_teardown(item):
@@ -24,8 +25,7 @@ def outdir(tmp_path):
 def binary():
     """The paper's main case as a config dict (binary, ratio 2, 25 deg, 50/50 mixed)."""
     return {
-        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                    "composition": [0.5, 0.5]},
+        "mixture": {**BINARY},
         "output": {"progress_every_s": 0.0},
     }
 

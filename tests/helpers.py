@@ -3,11 +3,25 @@
 from __future__ import annotations
 
 import copy
+import tomllib
+from pathlib import Path
 
 from mpi4py import MPI
 
 from feseg.params import load_config
 from feseg.run import simulate
+
+CONFIGS = Path(__file__).resolve().parents[1] / "demos" / "configs"
+
+
+def shipped(name: str) -> dict:
+    """The shipped config ``demos/configs/<name>.toml`` as a dict: the paper's cases in one
+    place."""
+    return tomllib.loads((CONFIGS / f"{name}.toml").read_text())
+
+
+#: the paper's main mixture (names, density ratios 1 : 2, 50/50), from its shipped config
+BINARY = shipped("binary_r2_25deg_mixed")["mixture"]
 
 
 def run(base: dict, comm: MPI.Comm = MPI.COMM_WORLD, outdir=None, prefix: str = "t_", **over):

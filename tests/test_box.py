@@ -12,6 +12,7 @@ from mpi4py import MPI
 
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
@@ -20,8 +21,7 @@ Q = 4  # the quadrature degree of every run here
 
 
 def _case(kind: str, **over) -> dict:
-    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5]},
+    cfg = {"mixture": {**BINARY},
            "domain": {"kind": kind, "length": 10.0, "width": 10.0},
            # the column's step control (plane_rtol 0): these runs start from rest, where the
            # default follows the rolls' spin-up from zero in small steps (its error measure is

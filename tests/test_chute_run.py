@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import column, run
+from helpers import BINARY, column, run
 
 from feseg.params import DEFAULTS
 from feseg.reference import analytic
@@ -16,8 +16,7 @@ from feseg.reference import analytic
 
 @pytest.fixture(scope="module")
 def main_case():
-    base = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                        "composition": [0.5, 0.5]}, "output": {"progress_every_s": 0.0}}
+    base = {"mixture": {**BINARY}, "output": {"progress_every_s": 0.0}}
     return run(base, output__xdmf_every=1e5, prefix="main_")
 
 

@@ -6,14 +6,14 @@ from mpi4py import MPI
 
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
 
 
 def _case(kind: str = "cross-section", **over) -> dict:
-    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5]},
+    cfg = {"mixture": {**BINARY},
            "domain": {"kind": kind},
            # the column's step control (plane_rtol 0) unless a test sets it: these are
            # equivalence and symmetry runs from rest, where the default's in-plane criterion

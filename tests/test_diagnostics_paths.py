@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import ufl
 from dolfinx import fem
-from helpers import run
+from helpers import BINARY, run
 
 N_SPECIES = {
     1: {"names": ["grain"], "density_ratios": [1.0], "composition": [1.0]},
-    2: {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0], "composition": [0.5, 0.5]},
+    2: {**BINARY},
     3: {"names": ["a", "b", "c"], "density_ratios": [1.0, 1.5, 2.0],
         "composition": [0.3, 0.3, 0.4]},
 }

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import ufl
 from dolfinx import fem
+from helpers import BINARY
 
 from feseg.models.section import CrossSectionModel
 from feseg.params import load_config
@@ -21,8 +22,7 @@ def model():
     """A 6 x 5 light-near-base section (2 d interface) with the Bagnold flow."""
     cfg = load_config({
         "domain": {"kind": "cross-section", "width": 20.0},
-        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                    "composition": [0.5, 0.5], "initial": "light-near-base",
+        "mixture": {**BINARY, "initial": "light-near-base",
                     "interface_width": 2.0, "initial_velocity": "bagnold",
                     "perturbation": {"amplitude": 1.0, "mode": 1}},
         "rheology": {"pressure_min": 0.5},

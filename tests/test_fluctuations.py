@@ -12,6 +12,7 @@ from mpi4py import MPI
 
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.models.section import CrossSectionModel
 from feseg.params import ConfigError, load_config
@@ -63,8 +64,7 @@ def _granular_config(initial: str, t_end: float, seed: int, enabled: bool = True
     return load_config({
         "domain": {"kind": "cross-section", "width": 8.0},
         "chute": {"h_min": 8.0},
-        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                    "composition": [0.5, 0.5], "initial": initial,
+        "mixture": {**BINARY, "initial": initial,
                     "initial_velocity": "bagnold"},
         "rheology": {"pressure_min": 0.5},
         "numerics": {"cells": 8, "cells_z": 8, "t_end": t_end, "bounds_tolerance": 5e-3,
@@ -185,8 +185,7 @@ def test_box_takes_the_3d_noise():
     cfg = load_config({
         "domain": {"kind": "box", "length": 8.0, "width": 8.0},
         "chute": {"h_min": 8.0},
-        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                    "composition": [0.5, 0.5], "initial": "light-near-base",
+        "mixture": {**BINARY, "initial": "light-near-base",
                     "initial_velocity": "bagnold", "interface_width": 2.0},
         "rheology": {"pressure_min": 0.5},
         "numerics": {"cells": 4, "cells_z": 4, "cells_x": 2, "t_end": 4.0,

@@ -11,6 +11,7 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 from dolfinx import fem, mesh
+from helpers import BINARY
 from scipy.spatial import cKDTree
 
 from feseg.fem import gmsh_mesh
@@ -154,8 +155,7 @@ def test_cross_section_model_on_the_gmsh_mesh():
     diagnostics on the gmsh mesh as on section_mesh: the same steps, and h, v_avg, y_com,L,
     ke_plane and amp_light_1 to 1e-8 relative (measured 3e-13 in ke_plane, serial and 2 ranks:
     only the cell and dof ordering differ, so the sums are added in another order)."""
-    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5], "initial": "light-near-base",
+    cfg = {"mixture": {**BINARY, "initial": "light-near-base",
                        "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
            "domain": {"kind": "cross-section"},
            "rheology": {"pressure_min": 0.5},  # the lid carries tension in the overturn
@@ -178,8 +178,7 @@ def test_box_model_on_the_gmsh_mesh():
     3 hexahedra, surface grading 0.5, quadrature 4 as in tests/test_box.py, t = 0..1) gives the
     built-in mesh's steps, and h, v_avg, y_com,L, ke_plane and the k_x split to 1e-8 relative
     (only the cell and dof ordering differ)."""
-    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5], "initial": "light-near-base",
+    cfg = {"mixture": {**BINARY, "initial": "light-near-base",
                        "interface_width": 2.0,
                        "perturbation": {"amplitude": 0.5, "mode": 0, "seed": 3}},
            "domain": {"kind": "box", "length": L, "width": L},

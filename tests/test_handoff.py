@@ -7,6 +7,7 @@ from mpi4py import MPI
 
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.handoff import simulate_hybrid
 from feseg.io.output import read_csv
@@ -16,8 +17,7 @@ from feseg.run import simulate
 
 
 def _case(kind: str = "cross-section", handoff: bool = True) -> dict:
-    return {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                        "composition": [0.5, 0.5], "initial": "heavy-near-base",
+    return {"mixture": {**BINARY, "initial": "heavy-near-base",
                         "interface_width": 2.0, "perturbation": {"amplitude": 0.5, "mode": 1}},
             "domain": {"kind": kind},
             # the column's step control in both (plane_rtol 0): the hybrid is compared with the
@@ -89,8 +89,7 @@ def test_column_starts_from_a_velocity_profile(tmp_path):
     csv = tmp_path / "v.csv"
     np.savetxt(csv, np.column_stack([y, v]), delimiter=",", header="y,v_x", comments="")
     cfg = load_config({**_case("column", handoff=False),
-                       "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                                   "composition": [0.5, 0.5],
+                       "mixture": {**BINARY,
                                    "initial_velocity": str(csv)},
                        "numerics": {"cells": 12, "t_end": 1.0}})
     run = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False, prefix="vcsv_")

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import ufl
 from dolfinx import fem
+from helpers import BINARY
 
 from feseg.models.section import CrossSectionModel
 from feseg.params import ConfigError, load_config
@@ -30,8 +31,7 @@ def _config(cells: int, **numerics) -> object:
     return load_config({
         "domain": {"kind": "cross-section", "width": 1.0, "sides": "free-slip"},
         "chute": {"h_min": 1.0},
-        "mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                    "composition": [0.5, 0.5], "initial": "light-near-base",
+        "mixture": {**BINARY, "initial": "light-near-base",
                     "interface_width": EPS, "perturbation": {"amplitude": 0.05, "mode": 1}},
         "numerics": {"cells": cells, "cells_z": 2, "layer_height": "fixed",
                      "stabilisation": "interface-sharpening", **numerics},

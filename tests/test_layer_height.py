@@ -6,6 +6,7 @@ from mpi4py import MPI
 
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.models.column import ChuteModel
 from feseg.params import load_config
@@ -13,8 +14,7 @@ from feseg.run import simulate
 
 
 def _case(**numerics):
-    return {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                        "composition": [0.5, 0.5]},
+    return {"mixture": {**BINARY},
             "numerics": {"cells": 25, **numerics},
             "output": {"progress_every_s": 0.0, "xdmf_every": 1e9, "checkpoint_every": 1e9,
                        "profile_times": [], "every": 1e9}}

@@ -23,6 +23,7 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 from dolfinx import mesh
+from helpers import BINARY
 
 from feseg.analysis.linear_stability import FourierStability
 from feseg.analysis.stability_scan import refine_maximum, scan
@@ -146,8 +147,7 @@ def test_chandrasekhar_growth_rate_solves_the_plain_determinant():
 
 
 def _granular(initial: str):
-    return load_config({"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                                    "composition": [0.5, 0.5], "initial": initial},
+    return load_config({"mixture": {**BINARY, "initial": initial},
                         "numerics": {"cells": 24}, "output": {"progress_every_s": 0.0}})
 
 

@@ -22,7 +22,7 @@ from mpi4py import MPI
 import numpy as np
 import pytest
 from dolfinx import mesh
-from helpers import on_root
+from helpers import BINARY, on_root
 
 from feseg.analysis.linear_stability import FourierStability
 from feseg.analysis.stability_scan import (
@@ -36,8 +36,7 @@ from feseg.params import load_config
 from feseg.physics.mixture import NewtonianMixture
 
 RHO = 6.0 / math.pi  # feseg's density of a species of mass ratio 1 (d = 1)
-LNB = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                   "composition": [0.5, 0.5], "initial": "light-near-base"},
+LNB = {"mixture": {**BINARY, "initial": "light-near-base"},
        "numerics": {"cells": 24}, "output": {"progress_every_s": 0.0}}
 LNB_TOML = ('[mixture]\nnames = ["light", "heavy"]\ndensity_ratios = [1.0, 2.0]\n'
             'composition = [0.5, 0.5]\ninitial = "light-near-base"\n[numerics]\ncells = 24\n')

@@ -12,6 +12,7 @@ from mpi4py import MPI
 import h5py
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.io.output import read_csv
 from feseg.params import load_config
@@ -23,8 +24,7 @@ serial = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="the serial XDMF wri
 
 def _column(**over) -> dict:
     """A short binary column run with every kind of output."""
-    cfg = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5]},
+    cfg = {"mixture": {**BINARY},
            "numerics": {"cells": 20, "t_end": 120.0},
            "output": {"every": 10.0, "progress_every_s": 0.0, "profile_times": [50.0, 100.0],
                       "xdmf_every": 25.0, "checkpoint_every": 60.0, "checkpoint_wall_s": 0.0}}

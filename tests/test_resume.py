@@ -10,6 +10,7 @@ from mpi4py import MPI
 
 import numpy as np
 import pytest
+from helpers import BINARY
 
 from feseg.io.output import read_csv
 
@@ -152,8 +153,7 @@ def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
 
 
 def _partition_case():
-    return {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                        "composition": [0.5, 0.5], "initial": "heavy-near-base"},
+    return {"mixture": {**BINARY, "initial": "heavy-near-base"},
             "numerics": {"t_end": 300.0, "cells": 30},
             "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": 0.0,
                        "profile_times": [250.0],
@@ -205,8 +205,7 @@ def test_checkpoints_within_checkpoint_wall_s_are_held_back(tmp_path, monkeypatc
     writes = []
     real = checkpoint.write
     monkeypatch.setattr(checkpoint, "write", lambda *a: (writes.append(a[4].newest.t), real(*a)))
-    raw = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5]},
+    raw = {"mixture": {**BINARY},
            "numerics": {"t_end": 500.0, "cells": 20},
            "output": {"every": 50.0, "checkpoint_every": 100.0, "profile_times": [],
                       "progress_every_s": 0.0, "xdmf_every": 1e4}}
@@ -244,8 +243,7 @@ def test_a_checkpoint_without_a_newer_sub_key_resumes(tmp_path):
     from feseg.params import ConfigError, load_config
     from feseg.run import simulate
 
-    raw = {"mixture": {"names": ["light", "heavy"], "density_ratios": [1.0, 2.0],
-                       "composition": [0.5, 0.5]},
+    raw = {"mixture": {**BINARY},
            "numerics": {"t_end": 200.0, "cells": 20},
            "output": {"every": 50.0, "checkpoint_every": 100.0, "checkpoint_wall_s": 0.0,
                       "profile_times": [], "progress_every_s": 0.0, "xdmf_every": 1e4}}
