@@ -45,7 +45,7 @@
 #
 # ## Set-up
 #
-# `casetools` runs each case twice: to the paper's horizon (t = 6000, or 1000 when the
+# `feseg.cases` runs each case twice: to the paper's horizon (t = 6000, or 1000 when the
 # environment variable `CI` or `FESEG_FAST` is set) with every output, and to t = 20000 with
 # sparse output for the steady state. The output goes to `out_demo_binary/` (or `--out DIR`).
 
@@ -53,9 +53,9 @@
 import math
 import shutil
 
-import casetools as ct
 import numpy as np
 
+from feseg import cases as ct
 from feseg.io import plotting
 
 root = ct.output_root("demo_binary")

@@ -41,9 +41,9 @@ import math
 
 from mpi4py import MPI
 
-import casetools as ct
 import numpy as np
 
+from feseg import cases as ct
 from feseg.io.plotting import plot_run
 from feseg.io.timeseries import crossing
 from feseg.io.timeseries import e_folding_rate as rate

@@ -33,8 +33,9 @@
 import itertools
 import math
 
-import casetools as ct
 import numpy as np
+
+from feseg import cases as ct
 
 root = ct.output_root("demo_initial_configurations")
 checks = ct.Checks("initial_configurations")

@@ -38,9 +38,9 @@
 # +
 import math
 
-import casetools as ct
 import numpy as np
 
+from feseg import cases as ct
 from feseg.io import plotting
 from feseg.reference import analytic
 

@@ -33,9 +33,9 @@
 import itertools
 import math
 
-import casetools as ct
 import numpy as np
 
+from feseg import cases as ct
 from feseg.io import plotting
 from feseg.io.output import read_profiles
 

@@ -53,9 +53,9 @@ import math
 
 from mpi4py import MPI
 
-import casetools as ct
 import numpy as np
 
+from feseg import cases as ct
 from feseg.analysis.stability_scan import scan
 from feseg.io.output import read_profiles
 from feseg.io.plotting import plot_run, species_colour

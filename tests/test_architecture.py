@@ -20,7 +20,7 @@ LAYERS = [
     {"stepping"},
     {"models"},
     {"run"},
-    {"analysis", "handoff"},
+    {"analysis", "handoff", "cases"},
     {"cli"},
 ]
 LEVEL = {unit: i for i, layer in enumerate(LAYERS) for unit in layer}

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import math
-import sys
 from pathlib import Path
 
 import h5py
@@ -283,11 +282,8 @@ def test_spacetime_mesh_rows_sorted_unique_and_scaled_by_their_h():
 
 # ------------------------------------------------------------------ the demos' figures
 def _case(tmp_path, names, ratios, ycom_end):
-    """A demos/casetools Case with quaternary-like curves and a /spacetime record."""
-    if str(DEMOS) not in sys.path:
-        sys.path.insert(0, str(DEMOS))
-    import casetools as ct
-
+    """A feseg.cases Case with quaternary-like curves and a /spacetime record."""
+    from feseg import cases as ct
     from feseg.params import load_config
 
     n = len(names)

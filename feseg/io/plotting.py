@@ -10,7 +10,7 @@
 
 The labels (:data:`T_LABEL`, :func:`concentration_label`, ...), the colours (:data:`CMAP`,
 :func:`time_colours`) and the space-time map (:func:`spacetime_map`) are shared with the
-paper-style figures of the demos (``demos/casetools.py``), so that both look alike.
+paper-style figures of the demos (:mod:`feseg.cases`), so that both look alike.
 
 Units as in :mod:`feseg.params`: lengths in d, times in sqrt(d/g), velocities in sqrt(g d),
 stresses in m_L g / d^2. This module uses only numpy, h5py, matplotlib (imported when needed)

@@ -1,7 +1,9 @@
-"""Shared helpers of the 1D paper demos (``demo_*.py``): run a case, measure it, plot it, check it.
+"""The paper's cases as the demos (``demos/demo_*.py``) run them: run a shipped config, measure
+it, plot it, check it.
 
-Not a demo itself. Each demo imports it (``demos/`` is on ``sys.path`` when a demo runs as
-``python demos/demo_x.py``). What it provides:
+The demos import it as ``from feseg import cases as ct``; so can a test, a benchmark or a
+notebook. The shipped configs are those of the source checkout (``demos/configs``, as
+:mod:`feseg.fem.gmsh_mesh` finds ``meshes/``). What it provides:
 
 * :data:`FAST`: true when the environment variable ``CI`` or ``FESEG_FAST`` is set; the demos then
   end their paper-length runs early (:func:`paper_t_end`);
@@ -50,8 +52,8 @@ from feseg.params import Config, load_config
 from feseg.reference import analytic
 from feseg.run import UnstableStratificationWarning, simulate
 
-DEMO_DIR = Path(__file__).resolve().parent
-CONFIGS = DEMO_DIR / "configs"
+#: the shipped configs (of the source checkout: pip install -e .)
+CONFIGS = Path(__file__).resolve().parents[1] / "demos" / "configs"
 FAST = any(os.environ.get(k, "").strip().lower() not in ("", "0", "false", "no")
            for k in ("CI", "FESEG_FAST"))
 #: end time of the "steady" runs: y_com changes by < 2e-3 d between t = 20000 and 30000
