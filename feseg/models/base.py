@@ -161,6 +161,41 @@ class ModelBase:
         return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
 
 
+def core_integrands(cl: Any, y: Any, illposed: Any, names: list[str]) -> dict[str, Any]:
+    """The integrands of the diagnostics every model reports (:func:`core_scalars`), in order:
+    the measure, u_x, phi, the ill-posedness indicator, and for each species phi f_i,
+    y phi f_i and f_i (``cl``: the :class:`feseg.physics.closures.Closures` of the evaluation
+    state, ``y`` its height coordinate)."""
+    out = {"area": 1.0, "ux": cl.u[0], "phi": cl.phi, "illposed": illposed}
+    for name, fi in zip(names, cl.f, strict=True):
+        out[f"m0_{name}"] = cl.phi * fi
+        out[f"m1_{name}"] = y * cl.phi * fi
+        out[f"f_{name}"] = fi
+    return out
+
+
+def core_scalars(v: dict[str, float], h: float, names: list[str]) -> dict[str, float]:
+    """The diagnostics every model reports, from the integrals ``v`` of
+    :func:`core_integrands` (summed over the ranks) at the layer height h:
+
+        v_avg = int u_x / |A|,  phi_avg = int phi / |A|,  illposed_fraction,
+        ycom_i = int y phi f_i / int phi f_i,  mean_f_i = int f_i / |A|."""
+    area = v["area"]
+    out = {"h": h, "v_avg": v["ux"] / area, "phi_avg": v["phi"] / area,
+           "illposed_fraction": v["illposed"] / area}
+    for name in names:
+        m0, m1 = v[f"m0_{name}"], v[f"m1_{name}"]
+        out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
+        out[f"mean_f_{name}"] = v[f"f_{name}"] / area
+    return out
+
+
+def core_columns(names: list[str]) -> list[str]:
+    """The diagnostics.csv columns of :func:`core_scalars` and v_surface, in the file's order."""
+    return (["h", "v_avg", "v_surface", "phi_avg", "illposed_fraction"]
+            + [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names])
+
+
 def grade_towards_surface(msh: mesh.Mesh, axis: int, h: float, grading: float) -> None:
     """Move the nodes of a mesh on 0 <= x[axis] <= h by y = h [(1 - g) xi + g (1 - (1 - xi)^2)],
     xi = x[axis] / h (nothing for g = 0): the grading of every model's mesh."""

@@ -41,7 +41,13 @@ from dolfinx import fem, mesh
 
 from feseg.fem.newton import newton_options
 from feseg.models import initial
-from feseg.models.base import ModelBase, grade_towards_surface
+from feseg.models.base import (
+    ModelBase,
+    core_columns,
+    core_integrands,
+    core_scalars,
+    grade_towards_surface,
+)
 from feseg.params import Config
 from feseg.physics.closures import Closures, segregation_pressure_floor
 from feseg.physics.mixture import GranularMixture, Tests, mesh_jet
@@ -219,13 +225,11 @@ class ChuteModel(ModelBase):
         :meth:`_build_profile_expression`) and the depth order of the gathered vertices."""
         cl = self.closures(self.w_tmp)
         y = ufl.SpatialCoordinate(self.msh)[0]
-        integrands = [1.0, cl.u[0], cl.phi, self.illposed_indicator(cl.I)]
-        for fi in cl.f:
-            integrands += [cl.phi * fi, y * cl.phi * fi, fi]
-        self._scalar_vector = self._build_scalar_vector(integrands, dx)
+        integrands = core_integrands(cl, y, self.illposed_indicator(cl.I), self.cfg.names)
+        self._scalar_names = list(integrands)
+        self._scalar_vector = self._build_scalar_vector(list(integrands.values()), dx)
         # the layer height (mean_packing_fraction, in the step loop): the length and phi alone
         self._phi_vector = self._build_scalar_vector([1.0, cl.phi], dx)
-        self._species_keys = [(f"ycom_{n}", f"mean_f_{n}") for n in self.cfg.names]
         # vertex values of the profile fields
         self.V1 = fem.functionspace(self.msh, ("Lagrange", 1))
         fields = {"v_x": cl.u[0], "P": cl.p, "tau": cl.tau[0, 1], "I": cl.I, "phi": cl.phi,
@@ -342,10 +346,8 @@ class ChuteModel(ModelBase):
 
     def diagnostic_columns(self) -> list[str]:
         """The diagnostics.csv columns this model's :meth:`scalars` fills (besides t and the
-        step counters)."""
-        cols = ["h", "v_avg", "v_surface", "phi_avg", "illposed_fraction"]
-        return cols + [f"ycom_{n}" for n in self.cfg.names] + [f"mean_f_{n}" for n in
-                                                                 self.cfg.names]
+        step counters): those of every model (:func:`feseg.models.base.core_columns`)."""
+        return core_columns(self.cfg.names)
 
     def xdmf_fields(self) -> list[fem.Function]:
         """The output functions, evaluated on ``w_tmp`` (for XDMF frames)."""
@@ -377,16 +379,11 @@ class ChuteModel(ModelBase):
         if state is not None:
             self.w_tmp.x.array[:] = state
         vals = self._sum_ranks(self._scalar_integrals())
-        length, vint, phiint, illposed = vals[:4]
-        out = {"h": self.h, "v_avg": vint / length, "phi_avg": phiint / length,
-               "illposed_fraction": illposed / length}
+        out = core_scalars(dict(zip(self._scalar_names, vals, strict=True)), self.h,
+                           self.cfg.names)
         vs = float(self._surface_velocity()) if self._top >= 0 else -math.inf
         # a Python float: mpi4py pickles a numpy scalar far more slowly (~50 us)
         out["v_surface"] = vs if self.comm.size == 1 else self.comm.allreduce(vs, op=MPI.MAX)
-        for i, (ycom, mean_f) in enumerate(self._species_keys):
-            m0, m1, fint = vals[4 + 3 * i: 7 + 3 * i]
-            out[ycom] = m1 / m0 if m0 > 0 else float("nan")
-            out[mean_f] = fint / length
         return out
 
     def _surface_velocity(self) -> np.float64:

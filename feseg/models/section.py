@@ -47,7 +47,13 @@ from feseg.fem.linear_solvers import attach_splits
 from feseg.fem.newton import newton_options, reason_name
 from feseg.fem.periodic import PeriodicMap, PeriodicNonlinearProblem
 from feseg.models import initial
-from feseg.models.base import ModelBase, grade_towards_surface
+from feseg.models.base import (
+    ModelBase,
+    core_columns,
+    core_integrands,
+    core_scalars,
+    grade_towards_surface,
+)
 from feseg.params import Config
 from feseg.physics import rheology
 from feseg.physics.closures import Closures
@@ -396,14 +402,11 @@ class CrossSectionModel(ModelBase):
         X = ufl.SpatialCoordinate(self.msh)
         y, z = X[self.iy], X[self.iz]
         up2 = cl.u[1] ** 2 + cl.u[2] ** 2
-        forms = {"area": 1.0 * dx, "ux": cl.u[0] * dx, "phi": cl.phi * dx,
-                 "illposed": self.physics.illposed_indicator(cl) * dx,
-                 "ke": 0.5 * cl.rho_b * up2 * dx, "up2": up2 * dx,
-                 "ux_top": cl.u[0] * self.ds_top}
+        forms = {k: g * dx for k, g in core_integrands(
+            cl, y, self.physics.illposed_indicator(cl), self.cfg.names).items()}
+        forms.update({"ke": 0.5 * cl.rho_b * up2 * dx, "up2": up2 * dx,
+                      "ux_top": cl.u[0] * self.ds_top})
         for name, fi in zip(self.cfg.names, cl.f, strict=True):
-            forms[f"m0_{name}"] = cl.phi * fi * dx
-            forms[f"m1_{name}"] = y * cl.phi * fi * dx
-            forms[f"f_{name}"] = fi * dx
             forms[f"top_{name}"] = fi * self.ds_top
             for n in (1, 2):
                 arg = 2.0 * math.pi * n * z / self.width
@@ -470,9 +473,9 @@ class CrossSectionModel(ModelBase):
     def diagnostic_columns(self) -> list[str]:
         """The diagnostics.csv columns filled by :meth:`scalars`."""
         names = self.cfg.names
-        cols = ["h", "v_avg", "v_surface", "phi_avg", "illposed_fraction", "ke_plane",
-                "v_rms_plane", "umax_plane", "f_min", "f_max"]
-        cols += [f"ycom_{n}" for n in names] + [f"mean_f_{n}" for n in names]
+        core = core_columns(names)
+        i = core.index("illposed_fraction") + 1
+        cols = [*core[:i], "ke_plane", "v_rms_plane", "umax_plane", "f_min", "f_max", *core[i:]]
         cols += [f"amp_{n}_{m}" for n in names for m in (1, 2)]
         return cols + [f"surface_f_{n}" for n in names]
 
@@ -502,9 +505,9 @@ class CrossSectionModel(ModelBase):
         """The diagnostics row of ``w_tmp`` from its summed integrals ``v``
         (:meth:`scalar_integrals`). Collective."""
         area = v["area"]
-        out = {"h": self.h, "v_avg": v["ux"] / area, "v_surface": v["ux_top"] / self.lid_area,
-               "phi_avg": v["phi"] / area, "illposed_fraction": v["illposed"] / area,
-               "ke_plane": v["ke"], "v_rms_plane": math.sqrt(max(v["up2"], 0.0) / area)}
+        out = core_scalars(v, self.h, self.cfg.names)
+        out.update({"v_surface": v["ux_top"] / self.lid_area, "ke_plane": v["ke"],
+                    "v_rms_plane": math.sqrt(max(v["up2"], 0.0) / area)})
         arr = self.w_tmp.x.array
         up = arr[self.idx_u].reshape(-1, 3)[:, 1:]
         out["umax_plane"] = self.comm.allreduce(
@@ -512,9 +515,6 @@ class CrossSectionModel(ModelBase):
         b = self.bounds(arr)
         out["f_min"], out["f_max"] = b if b is not None else (1.0, 1.0)
         for name in self.cfg.names:
-            m0, m1 = v[f"m0_{name}"], v[f"m1_{name}"]
-            out[f"ycom_{name}"] = m1 / m0 if m0 > 0 else float("nan")
-            out[f"mean_f_{name}"] = v[f"f_{name}"] / area
             out[f"surface_f_{name}"] = v[f"top_{name}"] / self.lid_area
             for n in (1, 2):
                 out[f"amp_{name}_{n}"] = 2.0 / area * math.hypot(v[f"c{n}_{name}"],
