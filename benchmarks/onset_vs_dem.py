@@ -13,7 +13,7 @@ Panels, all for the binary case (ratio 2, 25°, 50/50, W = 20 d, h_min = 24 d):
 (e) snapshots of f_light of that member at the DEM's times 250, 300, 350, 400 and 500, with
     the in-plane velocity on one common scale (the arrow key).
 
-    .venv/bin/python -m benchmarks.onset_vs_dem [--ensemble TAG] [--box TAG]
+    .venv/bin/python -m benchmarks.onset_vs_dem [--ensemble TAG] [--box TAG[,TAG...]]
 
 It runs what it lacks into ``out/onset_vs_dem/`` (the member with its snapshots, the column, the
 dispersion: a few minutes) and reads the ensembles' npz files in ``benchmarks/results/``.
@@ -115,8 +115,8 @@ def _band(series: dict[int, dict], key: str, t: np.ndarray) -> tuple[np.ndarray,
     return np.nanmean(vals, axis=0), np.nanmin(vals, axis=0), np.nanmax(vals, axis=0)
 
 
-def panel_ycom(ax, series, column: dict, box: dict | None, box_label: str) -> None:
-    """(a) y_com(t): column, 2D ensemble band, box, DEM markers."""
+def panel_ycom(ax, series, column: dict, boxes: list[tuple[dict, str]]) -> None:
+    """(a) y_com(t): column, 2D ensemble band, the boxes (series, label), DEM markers."""
     t = np.arange(0.0, 600.0 + 1e-9, 5.0)
     for n in NAMES:
         c = species_colour(n, NAMES)
@@ -124,8 +124,8 @@ def panel_ycom(ax, series, column: dict, box: dict | None, box_label: str) -> No
         ax.fill_between(t, lo, hi, color=c, alpha=0.25, lw=0)
         ax.plot(t, mean, color=c, lw=2.0, label=f"2D {n}: {len(series)} noisy members")
         ax.plot(column["t"], column[f"ycom_{n}"], color=c, ls=":", lw=1.5, label=f"1D {n}")
-        if box is not None:
-            ax.plot(box["t"], box[f"ycom_{n}"], color=c, ls="--", lw=1.2,
+        for (box, box_label), ls in zip(boxes, ("--", (0, (5, 2, 1, 2)), "-."), strict=False):
+            ax.plot(box["t"], box[f"ycom_{n}"], color=c, ls=ls, lw=1.2,
                     label=f"3D {n} ({box_label})")
     for tm, label in DEM_MARKS:
         ax.axvline(tm, color="0.3", ls="-.", lw=0.8)
@@ -215,26 +215,27 @@ def main(argv: list[str] | None = None) -> None:
     """Run what is missing, draw the figure."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ensemble", default="binary_tau2_lx20")
-    ap.add_argument("--box", default="", help="an ensemble tag of boxes (else the seeded box)")
+    ap.add_argument("--box", default="", help="ensemble tags of boxes, comma-separated, each "
+                    "member drawn (else the seeded box)")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     series, rows = ensemble(args.ensemble)
     member = member_run(args.seed, 2.0)
     col_dir = column_run()
     column = read_csv(col_dir / "diagnostics.csv")
-    if args.box:
-        box_series, _ = ensemble(args.box)
-        box = next(iter(box_series.values()))
-        box_label = f"noisy, seed {min(box_series)}"
-    else:
-        box = read_csv(RESULTS / "box_dx2_lam8_diagnostics.csv")
-        box_label = "random 0.1 d interface seed"
+    boxes = []
+    for tag in filter(None, args.box.split(",")):
+        box_series, _ = ensemble(tag)
+        boxes += [(b, f"noisy, seed {seed}") for seed, b in sorted(box_series.items())]
+    if not boxes:
+        boxes = [(read_csv(RESULTS / "box_dx2_lam8_diagnostics.csv"),
+                  "random 0.1 d interface seed")]
     disp = dispersion()
     plt = pyplot()
     fig = plt.figure(figsize=(13, 11), layout="constrained")
     top, mid, bot = fig.subfigures(3, 1, height_ratios=[1.25, 1.0, 0.8])
     ax_a, ax_b = top.subplots(1, 2, width_ratios=[1.6, 1.0])
-    panel_ycom(ax_a, series, column, box, box_label)
+    panel_ycom(ax_a, series, column, boxes)
     panel_dispersion(ax_b, disp, rows)
     ax_c, ax_d = mid.subplots(1, 2, sharey=True)
     panel_spacetime(ax_c, member, f"(c) 2D member {args.seed}: width-averaged $f_L(y, t)$")
