@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -166,7 +167,7 @@ class ProfileStore:
         if parent is None:
             parent = self._kinds[kind] = self._fh.require_group(kind).id
         key = f"{parent.get_num_objs():03d}"
-        gid = h5py.h5g.create(parent, key.encode(), lcpl=_link_create(), gcpl=_group_create())
+        gid = h5py.h5g.create(parent, key.encode(), lcpl=_plist("link"), gcpl=_plist("group"))
         _attribute(gid, "t", t)
         _attribute(gid, "snapshots", n_avg)
         for n, v in data.items():
@@ -195,7 +196,7 @@ def _dataset(parent: h5py.Group | h5py.h5g.GroupID, name: str, values: np.ndarra
         ftype = _FILE_TYPES[arr.dtype] = h5py.h5t.py_create(arr.dtype)
     pid = parent.id if isinstance(parent, h5py.Group) else parent
     d = h5py.h5d.create(pid, name.encode(), ftype, h5py.h5s.create_simple(arr.shape),
-                        lcpl=_link_create())
+                        lcpl=_plist("link"))
     d.write(h5py.h5s.ALL, h5py.h5s.ALL, arr, mtype=ftype)
 
 
@@ -211,27 +212,23 @@ def _attribute(oid: h5py.h5g.GroupID, name: str, value: float | int) -> None:
         attr.close()
 
 
-def _group_create() -> h5py.h5p.PropGCID:
-    """The group-creation property list of h5py's ``create_group`` (no time stamps)."""
-    if not _GCPL:
-        gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
-        gcpl.set_obj_track_times(False)
-        _GCPL.append(gcpl)
-    return _GCPL[0]
-
-
 _FILE_TYPES: dict[np.dtype, h5py.h5t.TypeID] = {}
-_LCPL: list[h5py.h5p.PropLCID] = []
-_GCPL: list[h5py.h5p.PropGCID] = []
+_PLISTS: dict[str, Any] = {}
 
 
-def _link_create() -> h5py.h5p.PropLCID:
-    """The link-creation property list that creates missing groups (made once)."""
-    if not _LCPL:
-        lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
-        lcpl.set_create_intermediate_group(True)
-        _LCPL.append(lcpl)
-    return _LCPL[0]
+def _plist(kind: str) -> Any:
+    """A property list made once: "group" is the group creation of h5py's ``create_group`` (no
+    time stamps), "link" the link creation that makes the missing groups on the way."""
+    if kind not in _PLISTS:
+        if kind == "group":
+            pl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
+            pl.set_obj_track_times(False)
+        else:
+            pl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
+            pl.set_create_intermediate_group(True)
+        _PLISTS[kind] = pl
+    return _PLISTS[kind]
+
 
 
 def read_profiles(path: str | Path, kind: str = "raw") -> list[tuple[float, dict]]:

@@ -184,6 +184,15 @@ def pyplot() -> Any:
     return plt
 
 
+def _time_axes(ax: Any, ylabel: str) -> None:
+    """A time series' axes: t along x, ``ylabel`` from 0 up, a light grid, the legend."""
+    ax.set_xlabel(T_LABEL)
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(bottom=0.0)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+
+
 def _save(fig: Any, path: Path, dpi: int, metadata: dict[str, str] | None = None) -> list[Path]:
     """Save ``fig`` to ``path`` as PNG and close it."""
     plt = pyplot()
@@ -347,11 +356,7 @@ def _centre_of_mass_figure(cols: dict[str, np.ndarray], names: list[str], path: 
     if "h" in cols:
         ax.plot(t, cols["h"], "k--", lw=1.0, label=r"$h$")
         ax.plot(t, 0.5 * cols["h"], color="0.5", ls=":", lw=1.0, label=r"$h/2$")
-    ax.set_xlabel(T_LABEL)
-    ax.set_ylabel(YCOM_LABEL)
-    ax.set_ylim(bottom=0.0)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    _time_axes(ax, YCOM_LABEL)
     _suptitle(fig, "species centres of mass", title)
     return _save(fig, path, dpi)
 
@@ -383,11 +388,7 @@ def _velocity_figure(cols: dict[str, np.ndarray], path: Path, title: str,
                         ha="right" if right else "left", fontsize="small", color="C3",
                         arrowprops={"arrowstyle": "-", "color": "C3"})
             metadata["v_avg_peak"] = f"{t_pk!r} {v_pk!r}"
-    ax.set_xlabel(T_LABEL)
-    ax.set_ylabel(V_LABEL)
-    ax.set_ylim(bottom=0.0)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    _time_axes(ax, V_LABEL)
     _suptitle(fig, "depth-averaged and surface velocity", title)
     return _save(fig, path, dpi, metadata)
 

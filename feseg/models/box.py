@@ -32,14 +32,14 @@ from dolfinx import fem, la, mesh
 
 from feseg.models import initial
 from feseg.models.base import grade_towards_surface
-from feseg.models.section import PLANE_FLOOR, CrossSectionModel
+from feseg.models.section import PLANE_FLOOR, CrossSectionModel, cells_along
 from feseg.params import Config
 from feseg.physics.closures import Closures
 from feseg.physics.mixture import GranularMixture, Mixture
 
 MESH_AXES = ("x", "y", "z")
 
-__all__ = ["BoxModel", "box_mesh", "cells_x"]
+__all__ = ["BoxModel", "box_mesh"]
 
 
 def box_mesh(comm: MPI.Comm, n: tuple[int, int, int], length: float, h: float, width: float,
@@ -50,14 +50,6 @@ def box_mesh(comm: MPI.Comm, n: tuple[int, int, int], length: float, h: float, w
                           mesh.CellType.hexahedron, ghost_mode=mesh.GhostMode.shared_facet)
     grade_towards_surface(msh, 1, h, grading)
     return msh
-
-
-def cells_x(cfg: Config) -> int:
-    """numerics.cells_x, or (0) cells of aspect ~1 at the mean y spacing."""
-    n = cfg["numerics.cells_x"]
-    if n:
-        return n
-    return max(2, round(cfg["domain.length"] / (cfg["chute.h_min"] / cfg["numerics.cells"])))
 
 
 class BoxModel(CrossSectionModel):
@@ -72,7 +64,7 @@ class BoxModel(CrossSectionModel):
         """As :class:`~feseg.models.section.CrossSectionModel`, on ``domain.length`` x h x
         ``domain.width`` with ``numerics.cells_x`` x ``cells`` x ``cells_z`` hexahedra."""
         self.length = cfg["domain.length"]
-        self.nx = cells_x(cfg)
+        self.nx = cells_along(cfg, "x")
         super().__init__(cfg, comm, prefix=prefix, source=source, physics=physics)
         self._build_line_sums()
         if self.fluctuations is not None:

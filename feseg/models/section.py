@@ -81,12 +81,14 @@ def section_mesh(comm: MPI.Comm, ny: int, nz: int, h: float, width: float,
     return msh
 
 
-def cells_z(cfg: Config) -> int:
-    """numerics.cells_z, or (0) cells of aspect ~1 at the mean y spacing."""
-    n = cfg["numerics.cells_z"]
+def cells_along(cfg: Config, axis: str) -> int:
+    """numerics.cells_<axis> (z across, x downslope), or (0) cells of aspect ~1 at the mean y
+    spacing over domain.width (z) or domain.length (x)."""
+    n = cfg[f"numerics.cells_{axis}"]
     if n:
         return n
-    return max(2, round(cfg["domain.width"] / (cfg["chute.h_min"] / cfg["numerics.cells"])))
+    extent = cfg["domain.width"] if axis == "z" else cfg["domain.length"]
+    return max(2, round(extent / (cfg["chute.h_min"] / cfg["numerics.cells"])))
 
 
 class CrossSectionModel(ModelBase):
@@ -117,7 +119,7 @@ class CrossSectionModel(ModelBase):
         self.h_ref = self.h = cfg["chute.h_min"]
         self.width = cfg["domain.width"]
         self.iy, self.iz = self.MESH_AXES.index("y"), self.MESH_AXES.index("z")
-        self.nz = cells_z(cfg)
+        self.nz = cells_along(cfg, "z")
         self.msh = self.make_mesh(nu)
         self._x_ref = self.msh.geometry.x[:, self.iy].copy()
         cell = self.msh.basix_cell()
