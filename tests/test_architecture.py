@@ -27,21 +27,32 @@ LEVEL = {unit: i for i, layer in enumerate(LAYERS) for unit in layer}
 
 
 def _unit(module: str) -> str:
-    """The layer unit of a dotted feseg module: its subpackage or top-level module."""
+    """The layer unit of a dotted feseg module: its subpackage or top-level module (a name of
+    the package itself, such as ``feseg.__version__``, is the package's)."""
     parts = module.split(".")
-    return parts[1] if len(parts) > 1 else "feseg"
+    return parts[1] if len(parts) > 1 and parts[1] in LEVEL else "feseg"
+
+
+def _absolute(node: ast.ImportFrom, path: Path) -> str | None:
+    """The absolute module of an ``ImportFrom`` in ``path`` (relative imports resolved)."""
+    if node.level == 0:
+        return node.module
+    rel = path.resolve().relative_to(ROOT).with_suffix("").parts
+    package = rel[: len(rel) - node.level]  # the file's package, up node.level - 1 more
+    return ".".join([*package, *([node.module] if node.module else [])])
 
 
 def _feseg_imports(path: Path) -> list[tuple[str, list[str], int]]:
-    """(module, imported names, line) of every feseg import in ``path``, lazy ones included."""
+    """(module, imported names, line) of every feseg import in ``path``: lazy ones (inside
+    functions) and relative ones included."""
     out = []
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 \
-                and node.module.split(".")[0] == "feseg":
-            if node.module == "feseg":  # from feseg import physics, ...
+        module = _absolute(node, path) if isinstance(node, ast.ImportFrom) else None
+        if module and module.split(".")[0] == "feseg":
+            if module == "feseg":  # from feseg import physics, ...
                 out += [(f"feseg.{a.name}", [], node.lineno) for a in node.names]
             else:
-                out.append((node.module, [a.name for a in node.names], node.lineno))
+                out.append((module, [a.name for a in node.names], node.lineno))
         elif isinstance(node, ast.Import):
             out += [(a.name, [], node.lineno) for a in node.names
                     if a.name.split(".")[0] == "feseg"]
@@ -73,7 +84,7 @@ def test_imports_run_down_the_layers(path):
 
 def test_the_physics_and_the_oracles_know_no_model():
     """physics/ and fem/ import no model, stepper or run; reference/ imports nothing of feseg."""
-    for path in (PACKAGE / "physics").glob("*.py"):
+    for path in [*(PACKAGE / "physics").glob("*.py"), *(PACKAGE / "fem").glob("*.py")]:
         bad = [m for m, _, _ in _feseg_imports(path)
                if _unit(m) in {"models", "stepping", "run", "analysis", "handoff", "cli"}]
         assert not bad, f"{path.name} imports {bad}"

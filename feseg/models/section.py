@@ -95,7 +95,7 @@ class CrossSectionModel(ModelBase):
     """Spaces, closures, residual and solver of the cross-section, built once and reused.
 
     The geometry enters only through :attr:`MESH_AXES` (the axes the mesh spans, in the order of
-    its coordinates), :meth:`_make_mesh`, :meth:`periodic_directions` and
+    its coordinates), :meth:`make_mesh`, :meth:`periodic_directions` and
     :meth:`interface_displacement`: :class:`feseg.models.box.BoxModel` is this model on a 3D
     mesh."""
 
