@@ -40,6 +40,7 @@ from mpi4py import MPI
 
 import numpy as np
 
+from feseg.io.output import write_profile_csv as write_f
 from feseg.models.initial import Profile
 from feseg.params import Config, load_config
 from feseg.run import Result
@@ -116,9 +117,8 @@ def write_profile_csv(profile: Profile, names: list[str], path: Path) -> tuple[P
     config.toml names these files, so that the column can be rerun alone): ``path``: y,
     f_<name>..., and beside it ``*_velocity.csv``: y, v_x, the width-averaged downslope
     velocity."""
-    header = "y," + ",".join(f"f_{n}" for n in names)
-    np.savetxt(path, np.column_stack([profile.y, *profile.f]), delimiter=",", header=header,
-               comments="", fmt="%.12g")
+    write_f({"y": profile.y, **{f"f_{n}": fi for n, fi in zip(names, profile.f, strict=True)}},
+            names, path)
     vpath = path.with_name(path.stem + "_velocity.csv")
     np.savetxt(vpath, np.column_stack([profile.y, profile.v_x]), delimiter=",", comments="",
                header="y,v_x", fmt="%.12g")

@@ -261,13 +261,19 @@ def export_profile(outdir: str | Path, t: float, csv_path: str | Path, kind: str
     return write_profile_csv(match[0], names, csv_path)
 
 
+def normalised_fractions(prof: dict[str, np.ndarray], names: list[str]) -> np.ndarray:
+    """f_<name> of a profile as (N, n), the round-off excursions outside [0, 1] clipped and
+    each level rescaled to sum 1 (an initial state's concentrations)."""
+    f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
+    return f / f.sum(axis=0)
+
+
 def write_profile_csv(prof: dict[str, np.ndarray], names: list[str],
                       csv_path: str | Path) -> Path:
     """``y,f_<name>...`` of a profile as a CSV (an initial state: ``mixture.initial``); the
     round-off excursions outside [0, 1] are clipped and each row rescaled to sum 1."""
     out = Path(csv_path)
-    f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
-    f /= f.sum(axis=0)
+    f = normalised_fractions(prof, names)
     header = "y," + ",".join(f"f_{n}" for n in names)
     np.savetxt(out, np.column_stack([prof["y"], *f]), delimiter=",", header=header,
                comments="", fmt="%.12g")

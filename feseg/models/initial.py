@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from feseg.io.output import normalised_fractions
 from feseg.params import INITIAL_KINDS as KINDS
 from feseg.params import Config, ConfigError
 from feseg.physics import rheology
@@ -63,9 +64,8 @@ class Profile:
     def from_average(cls, prof: dict[str, np.ndarray], names: list[str]) -> Profile:
         """From a width average {y, v_x, f_<name>} (:meth:`nodal_width_average`): the
         round-off excursions outside [0, 1] clipped and each level rescaled to sum 1, as
-        :func:`feseg.io.output.write_profile_csv` writes it."""
-        f = np.clip(np.array([prof[f"f_{n}"] for n in names]), 0.0, 1.0)
-        return cls(np.asarray(prof["y"], float), f / f.sum(axis=0),
+        :func:`feseg.io.output.write_profile_csv` writes it (:func:`normalised_fractions`)."""
+        return cls(np.asarray(prof["y"], float), normalised_fractions(prof, names),
                    np.asarray(prof["v_x"], float))
 
 
