@@ -12,6 +12,7 @@ import argparse
 import gc
 import logging
 import sys
+import time
 from pathlib import Path
 
 from mpi4py import MPI
@@ -57,6 +58,25 @@ def _parser() -> argparse.ArgumentParser:
                     metavar="SECTION.KEY=VALUE", help="override a config key (repeatable)")
     st.add_argument("--out", type=Path, default=None,
                     help="output folder (default out/<config>_stability)")
+    mp = sub.add_parser("map", help="a regime map: the column (and the verdict 'needs the "
+                        "cross-section?') at every point of a grid of config values")
+    mp.add_argument("config", type=Path)
+    mp.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI:N|KEY=a,b,c",
+                    help="a varied key (repeatable): N values from LO to HI, or a list; "
+                    "density_ratio is the heaviest species' ratio")
+    mp.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="SECTION.KEY=VALUE", help="override a config key (repeatable)")
+    mp.add_argument("--stability-times", default="auto",
+                    help="base times of the linear stability, e.g. 50,200 (default auto: "
+                    "25, 50, 100, ... until the verdict is clear)")
+    mp.add_argument("--no-stability", action="store_true",
+                    help="the 1D columns only (the verdict columns are left out)")
+    mp.add_argument("--keep-runs", action="store_true",
+                    help="keep each point's run folder in DIR/runs/point_<i>")
+    mp.add_argument("--no-plots", action="store_true", help="no figures")
+    mp.add_argument("--out", type=Path, default=None, help="output folder (default "
+                    "out/<config>_map)")
+    mp.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
 
@@ -103,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
             return _profile(args)
         if args.cmd == "stability":
             return _stability(args)
+        if args.cmd == "map":
+            return _map(args, comm)
         return _plot(args.outdir)
     except ConfigError as e:
         if comm.rank == 0:
@@ -217,6 +239,40 @@ def _stability(args: argparse.Namespace) -> int:
     write(res, out)
     print(f"feseg: wrote {out / 'dispersion.csv'}, {out / 'most_unstable.csv'}, "
           f"{out / 'dispersion.png'} (the 1D base run in {out / 'base'})")
+    return 0
+
+
+def _map(args: argparse.Namespace, comm: MPI.Comm) -> int:
+    """``feseg map``: the grid's rows in DIR/map.csv (resumable) and its figures."""
+    from feseg.analysis.regime_map import parse_vary, run_map
+
+    if not args.vary:
+        raise ConfigError("--vary", "give at least one varied key, e.g. --vary "
+                          "density_ratio=1.25:4:8")
+    base = load_config(args.config, args.overrides)
+    varies = [parse_vary(v) for v in args.vary]
+    times = None
+    if args.stability_times != "auto":
+        try:
+            times = [float(v) for v in args.stability_times.split(",")]
+        except ValueError as e:
+            raise ConfigError("--stability-times", f"not numbers: {args.stability_times!r} "
+                              "(e.g. 50,200 or auto)") from e
+        if not times or min(times) <= 0:
+            raise ConfigError("--stability-times", f"must be > 0 (got {args.stability_times})")
+    out = args.out or Path("out") / f"{args.config.stem}_map"
+    tic = time.perf_counter()
+    rows = run_map(base, varies, out, comm, stability=not args.no_stability, base_times=times,
+                   keep_runs=args.keep_runs, progress=not args.quiet)
+    if comm.rank == 0:
+        bad = sum(r["status"] != "ok" for r in rows)
+        print(f"feseg: {len(rows)} points in {out / 'map.csv'} ({bad} failed), "
+              f"{time.perf_counter() - tic:.1f} s")
+        if not args.no_plots:
+            from feseg.io.map_plots import base_values, plot_map
+
+            for p in plot_map(out / "map.csv", [v.key for v in varies], base_values(base)):
+                print(f"feseg: wrote {p}")
     return 0
 
 

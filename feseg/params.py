@@ -27,6 +27,7 @@ class ConfigError(ValueError):
     def __init__(self, key: str, message: str):
         super().__init__(f"{key}: {message}")
         self.key = key
+        self.message = message
 
 
 #: how far mixture.composition may miss a sum of 1 (it is then rescaled to sum exactly 1)

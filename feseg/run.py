@@ -178,6 +178,7 @@ def simulate(
     model_class: type[Model] | None = None,
     on_attempt=None,
     initial_profile: Profile | None = None,
+    warn_stratification: bool = True,
 ) -> Result:
     """Run the model described by ``cfg`` from ``numerics.t_start`` to ``t_end``; write outputs
     to ``outdir`` (if given).
@@ -187,7 +188,9 @@ def simulate(
     ``on_attempt(t_n, dt, attempt)`` is called after every step attempt; if it returns True
     the run ends there, before the attempt is taken (the hybrid run's switch);
     ``initial_profile`` (:class:`feseg.models.initial.Profile`) is the initial state in place of
-    the config's (the hybrid run's column starts from the section's width average in memory).
+    the config's (the hybrid run's column starts from the section's width average in memory);
+    ``warn_stratification = False`` skips the recorder's check of an unstable stratification
+    (the regime map judges it by the linear theory instead).
     """
     nu = cfg.sections["numerics"]
     stats = RunStats()
@@ -217,6 +220,7 @@ def simulate(
     model.set_height(hist.newest.h)
     model.w.x.array[:] = hist.newest.x
     rec = Recorder(model, cfg, outdir, comm, stats, t_start, resume_t, avg_acc, last_dt)
+    rec.warned = rec.warned or not warn_stratification
     prog = _Progress(comm, cfg["output.progress_every_s"] if progress else 0.0, t_start,
                      nu["t_end"])
 

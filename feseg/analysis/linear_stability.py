@@ -63,6 +63,7 @@ import ufl
 from dolfinx import fem, mesh
 
 from feseg.params import Config
+from feseg.physics.closures import set_constants
 from feseg.physics.mixture import GranularMixture, Jet, Mixture, Tests
 
 MESH_AXES = ("y", "z")
@@ -148,6 +149,12 @@ class FourierStability:
         self._pairs: tuple[np.ndarray, np.ndarray] | None = None
         self.A = dolfinx.fem.petsc.create_matrix(self._a)
         self.M = dolfinx.fem.petsc.create_matrix(self._m)
+
+    def retarget(self, cfg: Config) -> None:
+        """The operator of ``cfg``, a config that differs only in keys whose values are
+        fem.Constants (:data:`feseg.models.column.RETARGETABLE`), in place."""
+        set_constants(self.physics.par, self.physics.mass_c, cfg)
+        self.cfg = self.physics.cfg = cfg
 
     # ------------------------------------------------------------------ forms
     def _parts(self, parts: Sequence, phase: int) -> _Phase:

@@ -49,11 +49,21 @@ from feseg.models.base import (
     grade_towards_surface,
 )
 from feseg.params import Config
-from feseg.physics.closures import Closures, segregation_pressure_floor
+from feseg.physics.closures import Closures, segregation_pressure_floor, set_constants
 from feseg.physics.mixture import GranularMixture, Tests, mesh_jet
 
 MESH_AXES = ("y",)
 VELOCITY_AXES = ("x",)
+#: the config keys whose values reach the column's forms only through fem.Constants (or the
+#: initial state and the run's own settings): :meth:`ChuteModel.retarget` changes them in
+#: place; any other key needs a model of its own (the well-posed I window of mu_s, mu_m and I0
+#: is compiled in as numbers)
+RETARGETABLE = frozenset({
+    "chute.theta_deg", "chute.h_min", "mixture.density_ratios", "mixture.composition",
+    "mixture.initial", "mixture.interface_width", "mixture.initial_velocity",
+    "segregation.c", "segregation.b", "rheology.phi_max", "rheology.beta",
+    "rheology.a_constant", "rheology.pressure_min", "numerics.t_start", "numerics.t_end",
+    "numerics.dt", "numerics.dt_max", "numerics.v_rtol", "numerics.f_atol"})
 
 
 @dataclass
@@ -140,6 +150,20 @@ class ChuteModel(ModelBase):
             petsc_options=newton_options(nu, comm, saddle_point=False))
         self.snes = self.problem.solver
         self._build_diagnostics(dx)
+
+    def retarget(self, cfg: Config) -> None:
+        """Make this model (its compiled forms, solver and mesh) the column of ``cfg``, a
+        config that differs from the model's only in keys whose values are fem.Constants
+        (:data:`RETARGETABLE`; the regime map's points reuse one model). The mesh keeps its
+        reference height h_ref: :meth:`set_height` scales it to any h."""
+        if self.N != cfg.n_species:
+            raise ValueError(f"retarget: {cfg.n_species} species, the model has {self.N}")
+        set_constants(self.par, self.mass_c, cfg)
+        self.cfg = self.physics.cfg = cfg
+        self.masses = [float(m) for m in cfg.masses]
+        self.theta = cfg.theta
+        self.tan = math.tan(self.theta)
+        self.pressure_floor = segregation_pressure_floor(cfg)
 
     def set_initial_state(self, cfg: Config, profile: initial.Profile | None = None) -> float:
         """Write the initial v, f, sigma into ``w`` (of the config, or of ``profile``); returns

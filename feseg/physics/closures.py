@@ -65,24 +65,44 @@ def illposed_indicator(I: object, window: tuple[float, float], regularisation: s
     return high + ufl.conditional(ufl.lt(I, lo), 1.0, 0.0)
 
 
+def constant_values(cfg: Config) -> tuple[dict[str, float], list[float]]:
+    """The values of every parameter Constant of :func:`model_constants` and the particle
+    masses m_i = rho_i / rho_1, from ``cfg``."""
+    rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
+    th = cfg.theta
+    vals = {"sin": math.sin(th), "cos": math.cos(th), "tan": math.tan(th),
+            "c": sg["c"], "b": sg["b"], "pressure_floor": segregation_pressure_floor(cfg),
+            **{k: rh[k] for k in ("mu_s", "mu_m", "I0", "phi_max", "beta", "a_constant",
+                                  "shear_rate_eps", "pressure_min")}}
+    window = rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
+    vals["bg_I1"] = window[0]
+    vals["bg_A"] = rheology.barker_gray_constant(window[0], rh["mu_s"], rh["mu_m"], rh["I0"])
+    return {k: float(v) for k, v in vals.items()}, [float(m) for m in cfg.masses]
+
+
 def model_constants(msh: mesh.Mesh, cfg: Config) -> tuple[dict, list, tuple[float, float]]:
     """Every parameter as a fem.Constant (one compiled form serves all parameter values), the
     particle masses, and the well-posed I window with the Barker-Gray constants bg_I1, bg_A."""
     const = lambda v: fem.Constant(msh, PETSc.ScalarType(v))
-    rh, sg = cfg.sections["rheology"], cfg.sections["segregation"]
-    th = cfg.theta
-    par = {
-        "sin": const(math.sin(th)), "cos": const(math.cos(th)), "tan": const(math.tan(th)),
-        "c": const(sg["c"]), "b": const(sg["b"]),
-        "pressure_floor": const(segregation_pressure_floor(cfg)),
-        **{k: const(rh[k]) for k in ("mu_s", "mu_m", "I0", "phi_max", "beta", "a_constant",
-                                     "shear_rate_eps", "pressure_min")},
-    }
+    vals, masses = constant_values(cfg)
+    rh = cfg.sections["rheology"]
     window = rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
-    par["bg_I1"] = const(window[0])
-    par["bg_A"] = const(rheology.barker_gray_constant(window[0], rh["mu_s"], rh["mu_m"],
-                                                      rh["I0"]))
-    return par, [const(float(m)) for m in cfg.masses], window
+    return {k: const(v) for k, v in vals.items()}, [const(m) for m in masses], window
+
+
+def set_constants(par: dict, mass_c: list, cfg: Config) -> tuple[float, float]:
+    """Give the Constants of :func:`model_constants` the values of ``cfg`` (the same species
+    count), in place: the compiled forms then compute ``cfg``'s model. Returns the well-posed
+    I window of ``cfg``."""
+    vals, masses = constant_values(cfg)
+    if len(masses) != len(mass_c) or set(vals) != set(par):
+        raise ValueError("set_constants: the config has another species count or parameter set")
+    for k, v in vals.items():
+        par[k].value = v
+    for c, m in zip(mass_c, masses, strict=True):
+        c.value = m
+    rh = cfg.sections["rheology"]
+    return rheology.wellposed_window(rh["mu_s"], rh["mu_m"], rh["I0"])
 
 
 def friction(I: object, par: dict, cfg: Config) -> object:

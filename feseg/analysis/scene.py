@@ -1,0 +1,342 @@
+"""One scene of a regime map: the 1D column run of a config, the linear stability of its states
+to the box's cross-slope modes, and the verdict "1D is enough" or "needs the cross-section"
+(:mod:`feseg.analysis.onset_prediction`).
+
+The column and its Fourier stability operator are built once per *structure* (species count,
+mesh, numerics, the mu(I) law's constants that are compiled in) and re-targeted to every scene
+of that structure (:meth:`feseg.models.column.ChuteModel.retarget`: the parameters are
+fem.Constants), so a map compiles its forms once.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+
+from feseg.analysis import onset_prediction as onset
+from feseg.analysis.linear_stability import FourierStability
+from feseg.analysis.stability_scan import (
+    ColumnState,
+    refine_maximum,
+    rightmost,
+    set_base_from_column,
+    state_at,
+)
+from feseg.models.column import RETARGETABLE, ChuteModel
+from feseg.params import Config, load_config
+from feseg.stepping.recorder import UnstableStratificationWarning
+
+#: the height of the pool's reference meshes (ColumnPool.factory)
+REFERENCE_HEIGHT = 1.0
+#: the default base times are FIRST_BASE_TIME * 2^i up to the horizon (adaptive, below)
+FIRST_BASE_TIME = 25.0
+#: the shift-and-invert target of the eigen-solves (above every growth rate of the model)
+TARGET = 0.5
+#: wavelengths of the lambda_max scan, in units of the layer height
+SCAN_WAVELENGTHS = np.geomspace(0.6, 4.0, 7)
+
+
+def structure_key(cfg: Config) -> str:
+    """What a compiled column depends on: the config without its :data:`RETARGETABLE` keys
+    (and without the output section)."""
+    sec = {s: dict(v) for s, v in cfg.sections.items() if s != "output"}
+    for key in RETARGETABLE:
+        s, k = key.split(".", 1)
+        sec.get(s, {}).pop(k, None)
+    return json.dumps(sec, sort_keys=True, default=str)
+
+
+@dataclass
+class _Built:
+    model: ChuteModel
+    stab: FourierStability | None = None
+
+
+@dataclass
+class ColumnPool:
+    """Columns (and their stability operators) by structure, built on first use, re-targeted
+    after. ``factory`` is the ``model_class`` of :func:`feseg.run.simulate`."""
+
+    comm: MPI.Comm = field(default_factory=lambda: MPI.COMM_SELF)
+    prefix: str = "feseg_map_"
+    built: dict[str, _Built] = field(default_factory=dict)
+
+    def factory(self, cfg: Config, comm: MPI.Comm, prefix: str = "") -> ChuteModel:
+        """The pool's column for ``cfg`` (built, or re-targeted to it)."""
+        key = structure_key(cfg)
+        if key not in self.built:
+            tag = f"{self.prefix}{len(self.built)}_"
+            # the mesh on [0, REFERENCE_HEIGHT] whatever the first scene: every scene's grid
+            # is then the same numbers, whichever scenes the model ran before (a map's rows
+            # do not depend on how its points are spread over the ranks)
+            canon = load_config(dict(cfg.sections), {"chute.h_min": REFERENCE_HEIGHT})
+            self.built[key] = _Built(ChuteModel(canon, self.comm, prefix=tag))
+        b = self.built[key]
+        b.model.retarget(cfg)
+        return b.model
+
+    def stability(self, cfg: Config) -> FourierStability:
+        """The Fourier operator on the mesh of ``cfg``'s column (built after that column)."""
+        b = self.built[structure_key(cfg)]
+        if b.stab is None:
+            b.stab = FourierStability(cfg, b.model.msh, b.model.k,
+                                      prefix=b.model.prefix + "lsa_")
+        b.stab.retarget(cfg)
+        return b.stab
+
+
+def species_order(cfg: Config) -> tuple[str, str]:
+    """(lightest, heaviest) species names (the first of equal masses)."""
+    m = np.asarray(cfg.masses, dtype=float)
+    return cfg.names[int(np.argmin(m))], cfg.names[int(np.argmax(m))]
+
+
+def column_results(cfg: Config, rows: list[dict]) -> dict[str, float]:
+    """The 1D columns of a map row: t90 (the time the y_com separation of the heaviest and the
+    lightest species reaches 90 % of its change to t_end), the final y_com of each species, the
+    v_avg peak, and t_cross_1d (the column's own y_com crossing, nan if none)."""
+    t = np.array([r["t"] for r in rows])
+    out: dict[str, float] = {}
+    light, heavy = species_order(cfg)
+    if cfg.n_species > 1:
+        sep = np.array([r[f"ycom_{light}"] - r[f"ycom_{heavy}"] for r in rows])
+        change = sep - sep[0]
+        goal = 0.9 * change[-1]
+        hit = np.flatnonzero(np.abs(change) >= abs(goal)) if goal != 0 else np.array([0])
+        i = int(hit[0]) if hit.size else len(t) - 1
+        if i > 0 and goal != 0:
+            s = (goal - change[i - 1]) / (change[i] - change[i - 1])
+            out["t90"] = float(t[i - 1] + s * (t[i] - t[i - 1]))
+        else:
+            out["t90"] = float(t[i])
+        # the crossing of an inverted start (the light species below by more than round-off)
+        inverted = sep[0] < -1e-6 * cfg["chute.h_min"]
+        flips = np.flatnonzero((sep[:-1] < 0) & (sep[1:] >= 0)) if inverted else []
+        if len(flips):
+            i = int(flips[0])
+            out["t_cross_1d"] = float(t[i] - sep[i] * (t[i + 1] - t[i]) / (sep[i + 1] - sep[i]))
+        else:
+            out["t_cross_1d"] = math.nan
+    else:
+        out["t90"], out["t_cross_1d"] = math.nan, math.nan
+    for n in cfg.names:
+        out[f"ycom_{n}"] = float(rows[-1][f"ycom_{n}"])
+    out["v_avg_peak"] = float(max(r["v_avg"] for r in rows))
+    return out
+
+
+def horizon(cfg: Config, res1d: dict[str, float]) -> float:
+    """The end of the period in which the column can seed an overturn: t_end, or earlier the
+    column's own y_com crossing (its stratification restored by 1D segregation)."""
+    t_end = cfg["numerics.t_end"]
+    tc = res1d.get("t_cross_1d", math.nan)
+    return float(tc) if math.isfinite(tc) else float(t_end)
+
+
+def _box_wavelengths(width: float, h: float) -> list[float]:
+    """lambda = W/n for n = 1, 2, ... down to 0.4 h (shorter cross-slope modes grow more
+    slowly: lambda_max ~ 1.5 h, docs/instability-2d.md section 3)."""
+    n_max = max(1, int(width / (0.4 * h)))
+    return [width / n for n in range(1, n_max + 1)]
+
+
+@dataclass
+class BaseRates:
+    """sigma at the base times: of the fastest box mode (sigma_W, at lambda_W), and q = 2 r
+    a_eq^2, the noise forcing, at every kept state."""
+
+    times: list[float] = field(default_factory=list)
+    sigma_W: list[float] = field(default_factory=list)
+    lambda_W: list[float] = field(default_factory=list)
+    q_times: np.ndarray | None = None
+    q: np.ndarray | None = None
+
+
+def noise_forcing(cfg: Config, model: ChuteModel, states: Sequence[ColumnState],
+                  until: float) -> tuple[np.ndarray, np.ndarray]:
+    """q(t) = 2 r a_eq^2 of the lightest species at every kept state up to ``until``
+    (:func:`feseg.analysis.onset_prediction.noise_variance`, ``relaxation_rate`` at lambda = W)."""
+    light, _ = species_order(cfg)
+    W, Lx, b = cfg["domain.width"], cfg["fluctuations.length_x"], cfg["segregation.b"]
+    ts, qs = [], []
+    for s in states:
+        if s.t > until + 1e-9:
+            break
+        model.set_height(s.h)
+        p = model.profiles(s.x, fields=["f_" + light, "phi", "v_x"])
+        a2 = onset.noise_variance(p["y"], p["f_" + light], p["phi"], s.h, W, Lx)
+        r = onset.relaxation_rate(p["y"], p["f_" + light], p["v_x"], b, W)
+        ts.append(s.t)
+        qs.append(2.0 * r * a2)
+    return np.asarray(ts), np.asarray(qs)
+
+
+def box_rate(stab: FourierStability, model: ChuteModel, states: Sequence[ColumnState],
+             t: float, width: float) -> tuple[float, float]:
+    """(sigma_W, lambda_W): the rightmost growth rate over lambda = W/n on the column state at
+    t (on the integrator's polynomial between the kept states)."""
+    x, h = state_at(states, t)
+    model.set_height(h)
+    model.w.x.array[:] = x
+    set_base_from_column(stab, model)
+    best = (-math.inf, math.nan)
+    for lam in _box_wavelengths(width, h):
+        s = rightmost(stab, lam, TARGET).real
+        if s > best[0]:
+            best = (s, lam)
+    return best
+
+
+def most_unstable(stab: FourierStability, model: ChuteModel, states: Sequence[ColumnState],
+                  t: float) -> tuple[float, float]:
+    """(lambda_max, sigma_max) over every cross-slope wavelength on the state at t (a scan of
+    0.6 h to 4 h refined by a parabola in ln lambda)."""
+    x, h = state_at(states, t)
+    model.set_height(h)
+    model.w.x.array[:] = x
+    set_base_from_column(stab, model)
+    lams = SCAN_WAVELENGTHS * h
+    sig = np.array([rightmost(stab, float(lam), TARGET).real for lam in lams])
+    return refine_maximum(lams, sig)
+
+
+def default_base_times(t_start: float, until: float) -> list[float]:
+    """FIRST_BASE_TIME * 2^i in (t_start, until] (at least one: ``until`` itself)."""
+    out, t = [], FIRST_BASE_TIME
+    while t <= until + 1e-9:
+        if t > t_start:
+            out.append(t)
+        t *= 2.0
+    return out or [until]
+
+
+def _rate_curve(t0: float, rates: BaseRates, grid: np.ndarray, from_rest: bool) -> np.ndarray:
+    """sigma_W on ``grid``: linear between base times, constant after the last, and before the
+    first a ramp from 0 at t0 for a start from rest (no flow, no growth) or constant."""
+    bt, bs = np.asarray(rates.times), np.asarray(rates.sigma_W)
+    if from_rest:
+        bt, bs = np.r_[t0, bt], np.r_[0.0, bs]
+    return np.interp(grid, bt, bs)
+
+
+def prediction(cfg: Config, rates: BaseRates, until: float) -> onset.Prediction:
+    """The onset prediction on a fine grid to ``until`` (sigma dt <= 0.02 at sigma ~ 0.05)."""
+    t0 = cfg["numerics.t_start"]
+    grid = np.linspace(t0, until, max(64, int((until - t0) / 0.4) + 1))
+    sig = _rate_curve(t0, rates, grid, cfg["mixture.initial_velocity"] == "rest")
+    q = np.interp(grid, rates.q_times, rates.q)
+    return onset.predict(grid, sig, q, until)
+
+
+def _keep_states(states: list[ColumnState]):
+    """An ``on_attempt`` that stores every accepted state."""
+    def keep(t_n: float, dt: float, a: object) -> None:
+        if a.why is None and a.state is not None:
+            states.append(ColumnState(a.state.t, a.state.x.copy(), a.state.h))
+    return keep
+
+
+def run_column(cfg: Config, pool: ColumnPool, outdir: Path | None,
+               keep: bool) -> tuple[object, list[ColumnState]]:
+    """The 1D run of ``cfg`` on the pool's column (quiet: no progress, no stratification
+    warning, rejected steps at DEBUG); with ``keep`` its accepted states, the initial first."""
+    from feseg.run import simulate
+
+    states: list[ColumnState] = []
+    log = logging.getLogger("feseg")
+    level = log.level
+    log.setLevel(logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnstableStratificationWarning)
+            res = simulate(cfg, outdir, comm=pool.comm, progress=False, prefix=pool.prefix,
+                           model_class=pool.factory, warn_stratification=False,
+                           on_attempt=_keep_states(states) if keep else None)
+    finally:
+        log.setLevel(level)
+    if keep:  # the initial state, set again (the same numbers) on the same model
+        model = res.model
+        h0 = model.set_initial_state(cfg)
+        states.insert(0, ColumnState(cfg["numerics.t_start"], model.w.x.array.copy(), h0))
+    return res, states
+
+
+def stability_results(cfg: Config, pool: ColumnPool, model: ChuteModel,
+                      states: list[ColumnState], until: float,
+                      base_times: Sequence[float] | None) -> dict[str, object]:
+    """The verdict columns of a map row. Base times: ``base_times`` (all of them), or the
+    default FIRST_BASE_TIME * 2^i up to the horizon ``until``, stopping once the predicted
+    overturn lies before the last base time or sigma_W <= 0 at two base times in a row."""
+    stab = pool.stability(cfg)
+    W = cfg["domain.width"]
+    rates = BaseRates()
+    rates.q_times, rates.q = noise_forcing(cfg, model, states, until)
+    auto = base_times is None
+    times = (default_base_times(cfg["numerics.t_start"], until) if auto
+             else sorted(float(t) for t in base_times))
+    for t in times:
+        s, lam = box_rate(stab, model, states, t, W)
+        rates.times.append(t)
+        rates.sigma_W.append(s)
+        rates.lambda_W.append(lam)
+        if auto and len(rates.sigma_W) >= 2 and max(rates.sigma_W[-2:]) <= 0.0:
+            break
+        if auto and onset_before(cfg, rates, until, t):
+            break
+    pred = prediction(cfg, rates, until)
+    i = int(np.argmax(rates.sigma_W))
+    lam_max, sig_max = most_unstable(stab, model, states, rates.times[i])
+    return {"sigma_max": sig_max, "lambda_max": lam_max, "sigma_W": rates.sigma_W[i],
+            "lambda_W": rates.lambda_W[i], "efolds": pred.efolds, "a_seed": pred.a_seed,
+            "t_amp05": pred.t_amp05, "t_overturn": pred.t_overturn,
+            "needs_2d": int(pred.needs_2d),
+            "base_times": ";".join(f"{t:g}" for t in rates.times)}
+
+
+def onset_before(cfg: Config, rates: BaseRates, until: float, t: float) -> bool:
+    """Does the prediction from the base times so far put the overturn at or before t?"""
+    tov = prediction(cfg, rates, until).t_overturn
+    return math.isfinite(tov) and tov <= t
+
+
+#: the verdict columns, empty (nan) without the stability analysis
+VERDICT_COLUMNS = ("sigma_max", "lambda_max", "sigma_W", "lambda_W", "efolds", "a_seed",
+                   "t_amp05", "t_overturn", "needs_2d", "base_times")
+
+
+def evaluate(cfg: Config, pool: ColumnPool, stability: bool = True,
+             base_times: Sequence[float] | None = None,
+             outdir: Path | None = None) -> dict[str, object]:
+    """One scene: the 1D results of its column run and (``stability``) the verdict; a failed
+    run gives ``status`` = its reason and nan results (a map goes on)."""
+    from feseg.run import SimulationError
+
+    want = stability and cfg.n_species > 1
+    try:
+        res, states = run_column(cfg, pool, outdir, keep=want)
+    except SimulationError as e:
+        return {"status": "failed: " + str(e).replace(",", ";").replace("\n", " ")[:200]}
+    row: dict[str, object] = {"status": "ok", **column_results(cfg, res.rows)}
+    if want:
+        try:
+            row.update(stability_results(cfg, pool, res.model, states,
+                                         horizon(cfg, row), base_times))
+        except RuntimeError as e:  # SLEPc did not converge
+            row["status"] = "stability failed: " + str(e).replace(",", ";")[:200]
+    elif stability:  # one species: nothing to overturn
+        row.update({k: math.nan for k in VERDICT_COLUMNS}, needs_2d=0, base_times="")
+    return row
+
+
+__all__ = ["FIRST_BASE_TIME", "VERDICT_COLUMNS", "BaseRates", "ColumnPool", "column_results",
+           "default_base_times", "evaluate", "horizon", "prediction", "run_column",
+           "species_order", "stability_results", "structure_key"]
