@@ -113,6 +113,7 @@ def test_mean_square_amplitude_closed_forms():
     t_exact = math.log(1.0 / math.sqrt(1e-7 / 0.04)) / 0.02
     assert p.needs_2d and p.t_overturn == pytest.approx(t_exact, rel=1e-4)
     assert p.a_seed == pytest.approx(math.sqrt(1e-7 / 0.04), rel=1e-3)
+    assert p.efolds == pytest.approx(400 * 0.02, rel=1e-12)  # over the whole period
     late = onset.predict(t, np.full_like(t, 0.02), np.full_like(t, 1e-7), horizon=0.9 * t_exact)
     assert not late.needs_2d and math.isnan(late.t_overturn)
 

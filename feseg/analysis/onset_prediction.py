@@ -65,8 +65,10 @@ def relaxation_rate(y: np.ndarray, f: np.ndarray, v_x: np.ndarray, b: float,
 @dataclass
 class Prediction:
     """What :func:`predict` gives: the times the mode reaches the onset and the overturn
-    amplitudes (nan: not before the horizon), the e-folds G it gets up to the overturn (or the
-    horizon), the effective seed a_seed = A e^{-G} there, and the verdict."""
+    amplitudes (nan: not before the horizon), the e-folds G = int sigma dt it would get over
+    the whole period to the horizon (sigma t_mix: what the column's unstable period offers),
+    the effective seed a_seed = A e^{-G} at the overturn (or the horizon; nan if the mode
+    never grew), and the verdict."""
 
     t_amp05: float
     t_overturn: float
@@ -116,7 +118,7 @@ def predict(t: np.ndarray, sigma: np.ndarray, q: np.ndarray, horizon: float) -> 
     end = min(end, t.size - 1)
     # the effective seed of a growing mode (nan: the mode never grew)
     a_seed = float(A[end] * math.exp(-G[end])) if A[end] > 0 and G[end] > 0 else math.nan
-    return Prediction(t05, tov, float(G[end]), a_seed, math.isfinite(tov))
+    return Prediction(t05, tov, float(G[-1]), a_seed, math.isfinite(tov))
 
 
 __all__ = ["ONSET_AMPLITUDE", "OVERTURN_AMPLITUDE", "Prediction", "first_time",

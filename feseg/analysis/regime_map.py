@@ -227,14 +227,22 @@ def run_map(base: Config, varies: Sequence[Vary], out: Path, comm: MPI.Comm = MP
         row = {**points[i], **evaluate(cfgs[i], pool, stability, base_times, run_dir)}
         _append(part, cols, row)
         if progress and comm.rank == 0:
-            print(f"\rfeseg map: rank 0 {n}/{len(mine)} points (of {len(todo)} to do, "
-                  f"{len(points)} in all on {comm.size} rank(s)), "
-                  f"{time.perf_counter() - tic:.1f} s", end="", file=sys.stderr, flush=True)
-    if progress and comm.rank == 0 and mine:
-        print(file=sys.stderr)
+            _progress(n, len(mine), len(todo), len(points), comm.size,
+                      time.perf_counter() - tic, last=n == len(mine))
     comm.Barrier()
     rows = merge(out, points, keys, cols) if comm.rank == 0 else None
     return comm.bcast(rows, root=0)
+
+
+def _progress(n: int, mine: int, todo: int, total: int, ranks: int, wall: float,
+              last: bool) -> None:
+    """One progress line on stderr (rewritten in place on a terminal)."""
+    msg = (f"feseg map: rank 0 {n}/{mine} points (of {todo} to do, {total} in all on {ranks} "
+           f"rank(s)), {wall:.1f} s")
+    if sys.stderr.isatty():
+        print("\r" + msg, end="\n" if last else "", file=sys.stderr, flush=True)
+    elif last or n % max(1, mine // 10) == 0:
+        print(msg, file=sys.stderr, flush=True)
 
 
 def merge(out: Path, points: list[dict], keys: Sequence[str],

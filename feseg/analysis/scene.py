@@ -274,8 +274,9 @@ def stability_results(cfg: Config, pool: ColumnPool, model: ChuteModel,
                       states: list[ColumnState], until: float,
                       base_times: Sequence[float] | None) -> dict[str, object]:
     """The verdict columns of a map row. Base times: ``base_times`` (all of them), or the
-    default FIRST_BASE_TIME * 2^i up to the horizon ``until``, stopping once the predicted
-    overturn lies before the last base time or sigma_W <= 0 at two base times in a row."""
+    default FIRST_BASE_TIME * 2^i up to the horizon ``until``, stopping early once
+    sigma_W <= 0 at two base times in a row (a stable column stays stable). Between base
+    times sigma_W is linear, after the last one constant (module :func:`prediction`)."""
     stab = pool.stability(cfg)
     W = cfg["domain.width"]
     rates = BaseRates()
@@ -290,8 +291,6 @@ def stability_results(cfg: Config, pool: ColumnPool, model: ChuteModel,
         rates.lambda_W.append(lam)
         if auto and len(rates.sigma_W) >= 2 and max(rates.sigma_W[-2:]) <= 0.0:
             break
-        if auto and onset_before(cfg, rates, until, t):
-            break
     pred = prediction(cfg, rates, until)
     i = int(np.argmax(rates.sigma_W))
     lam_max, sig_max = most_unstable(stab, model, states, rates.times[i])
@@ -300,12 +299,6 @@ def stability_results(cfg: Config, pool: ColumnPool, model: ChuteModel,
             "t_amp05": pred.t_amp05, "t_overturn": pred.t_overturn,
             "needs_2d": int(pred.needs_2d),
             "base_times": ";".join(f"{t:g}" for t in rates.times)}
-
-
-def onset_before(cfg: Config, rates: BaseRates, until: float, t: float) -> bool:
-    """Does the prediction from the base times so far put the overturn at or before t?"""
-    tov = prediction(cfg, rates, until).t_overturn
-    return math.isfinite(tov) and tov <= t
 
 
 #: the verdict columns, empty (nan) without the stability analysis

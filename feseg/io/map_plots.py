@@ -92,6 +92,30 @@ def _panel(ax: Any, fig: Any, X: np.ndarray, Y: np.ndarray, Z: np.ndarray, title
     ax.set_title(title, fontsize=10)
 
 
+def _verdict_panel(ax: Any, fig: Any, X: np.ndarray, Y: np.ndarray, need: np.ndarray,
+                   tov: np.ndarray) -> None:
+    """The verdict: 1D cells light blue, 2D cells coloured by the predicted overturn time
+    (written in the cell)."""
+    from matplotlib.colors import ListedColormap, LogNorm
+
+    one_d = np.where(need == 0, 1.0, np.nan)
+    ax.pcolormesh(X, Y, one_d, shading="nearest", cmap=ListedColormap(["#cfe3f7"]))
+    two = (need == 1) & np.isfinite(tov) & (tov > 0)
+    if two.any():
+        m = ax.pcolormesh(X, Y, np.where(two, tov, np.nan), shading="nearest", cmap="OrRd_r",
+                          norm=LogNorm(tov[two].min(), max(tov[two].max(), 1.01 * tov[two].min())))
+        fig.colorbar(m, ax=ax, shrink=0.85, label=r"predicted overturn $t\,\sqrt{g/d}$")
+    small = X.size > 60
+    for i, j in itertools.product(range(X.shape[0]), range(X.shape[1])):
+        text = f"{tov[i, j]:.0f}" if two[i, j] else ("1D" if need[i, j] == 0 else "")
+        if text:
+            ax.annotate(text, (X[i, j], Y[i, j]), xytext=(0, -7), textcoords="offset points",
+                        ha="center", va="top", fontsize=6 if small else 7,
+                        color="white" if two[i, j] else "black")
+    ax.set_title("verdict: 1D is enough (blue), or the cross-section\n"
+                 "overturns at the time in the cell (red)", fontsize=10)
+
+
 def _slice(rows: list[dict], keys: list[str], a: str, b: str) -> tuple[list[dict], dict]:
     """The rows with every other key at its first value, and those values."""
     fixed = {k: rows[0][k] for k in keys if k not in (a, b)}
@@ -117,17 +141,7 @@ def plot_pair(rows: list[dict], keys: list[str], a: str, b: str, path: Path,
     if verdict:
         _panel(axes[0, 1], fig, X, Y, pick("efolds"),
                r"e-folds $\int\sigma_W\,dt$ of the box mode ($\sigma\,t_{mix}$)", "magma")
-        need = pick("needs_2d")
-        axes[0, 2].pcolormesh(X, Y, need, shading="nearest", cmap="coolwarm", vmin=-0.5,
-                              vmax=1.5)
-        tov = pick("t_overturn")
-        for i, j in itertools.product(range(shape[0]), range(shape[1])):
-            if need[i, j] == 1 and np.isfinite(tov[i, j]):
-                axes[0, 2].annotate(f"{tov[i, j]:.0f}", (X[i, j], Y[i, j]), xytext=(0, -9),
-                                    textcoords="offset points", ha="center", va="top",
-                                    fontsize=7)
-        axes[0, 2].set_title("verdict: blue 1D is enough, red needs 2D\n"
-                             "(the predicted overturn time in the cell)", fontsize=10)
+        _verdict_panel(axes[0, 2], fig, X, Y, pick("needs_2d"), pick("t_overturn"))
     failed = np.array([[grid.get((x, y), {}).get("status", "ok") != "ok" for x in va]
                        for y in vb])
     cases = _paper_points(sub, a, b, fixed, base or {})
