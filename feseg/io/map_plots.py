@@ -129,7 +129,6 @@ def plot_pair(rows: list[dict], keys: list[str], a: str, b: str, path: Path,
     sub, fixed = _slice(rows, keys, a, b)
     va, pa, na = _axis(sub, a)
     vb, pb, nb = _axis(sub, b)
-    shape = (len(vb), len(va))
     grid = {(r[a], r[b]): r for r in sub}
     pick = lambda name: np.array([[_num(grid.get((x, y), {}).get(name, "nan")) for x in va]
                                   for y in vb])
