@@ -210,13 +210,14 @@ def most_unstable(stab: FourierStability, model: ChuteModel, states: Sequence[Co
 
 
 def default_base_times(t_start: float, until: float) -> list[float]:
-    """FIRST_BASE_TIME * 2^i in (t_start, until] (at least one: ``until`` itself)."""
+    """FIRST_BASE_TIME * 2^i in (t_start, until), then ``until`` itself (the horizon: sigma
+    is then known over the whole unstable period, never extrapolated)."""
     out, t = [], FIRST_BASE_TIME
-    while t <= until + 1e-9:
+    while t < until * (1.0 - 1e-9):
         if t > t_start:
             out.append(t)
         t *= 2.0
-    return out or [until]
+    return [*out, float(until)]
 
 
 def _rate_curve(t0: float, rates: BaseRates, grid: np.ndarray, from_rest: bool) -> np.ndarray:
@@ -274,7 +275,7 @@ def stability_results(cfg: Config, pool: ColumnPool, model: ChuteModel,
                       states: list[ColumnState], until: float,
                       base_times: Sequence[float] | None) -> dict[str, object]:
     """The verdict columns of a map row. Base times: ``base_times`` (all of them), or the
-    default FIRST_BASE_TIME * 2^i up to the horizon ``until``, stopping early once
+    default FIRST_BASE_TIME * 2^i and the horizon ``until``, stopping early once
     sigma_W <= 0 at two base times in a row (a stable column stays stable). Between base
     times sigma_W is linear, after the last one constant (module :func:`prediction`)."""
     stab = pool.stability(cfg)

@@ -106,12 +106,13 @@ def _verdict_panel(ax: Any, fig: Any, X: np.ndarray, Y: np.ndarray, need: np.nda
                           norm=LogNorm(tov[two].min(), max(tov[two].max(), 1.01 * tov[two].min())))
         fig.colorbar(m, ax=ax, shrink=0.85, label=r"predicted overturn $t\,\sqrt{g/d}$")
     small = X.size > 60
+    mid = math.sqrt(tov[two].min() * tov[two].max()) if two.any() else 0.0
     for i, j in itertools.product(range(X.shape[0]), range(X.shape[1])):
         text = f"{tov[i, j]:.0f}" if two[i, j] else ("1D" if need[i, j] == 0 else "")
         if text:
             ax.annotate(text, (X[i, j], Y[i, j]), xytext=(0, -7), textcoords="offset points",
                         ha="center", va="top", fontsize=6 if small else 7,
-                        color="white" if two[i, j] else "black")
+                        color="white" if two[i, j] and tov[i, j] < mid else "black")
     ax.set_title("verdict: 1D is enough (blue), or the cross-section\n"
                  "overturns at the time in the cell (red)", fontsize=10)
 
