@@ -34,9 +34,8 @@ import dolfinx_solver  # noqa: F401  (first: loads the wheel's MPI and PETSc)
 import numpy as np
 
 from benchmarks.onset_fluctuations import CONFIGS, RESULTS
-from feseg.analysis.regime_map import point_config
+from feseg.analysis.regime_map import map_base, point_config
 from feseg.analysis.scene import ColumnPool, evaluate
-from feseg.params import load_config
 
 #: (scene, map point, the ensemble's tag)
 SCENES = [
@@ -57,13 +56,14 @@ def ensemble(tag: str) -> dict[str, np.ndarray] | None:
 
 
 def _stat(v: np.ndarray) -> tuple[float, float]:
+    """Mean and sample standard deviation of the finite values."""
     v = v[np.isfinite(v)]
     return (float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan)
 
 
 def main() -> None:
     """The table (printed) and its CSV."""
-    base = load_config(CONFIGS["binary"])
+    base = map_base(CONFIGS["binary"])
     pool = ColumnPool(prefix="map_vs_section_")
     out_rows = []
     print(f"{'scene':30s} {'t05 map':>8s} {'t05 2D':>14s} {'t_ov map':>9s} {'t_cross 2D':>16s}"

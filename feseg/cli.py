@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
                     metavar="SECTION.KEY=VALUE", help="override a config key (repeatable)")
     mp.add_argument("--stability-times", default="auto",
                     help="base times of the linear stability, e.g. 50,200 (default auto: "
-                    "25, 50, 100, ... until the verdict is clear)")
+                    "25, 50, 100, ... and the end of the column's unstable period)")
     mp.add_argument("--no-stability", action="store_true",
                     help="the 1D columns only (the verdict columns are left out)")
     mp.add_argument("--keep-runs", action="store_true",
@@ -244,12 +244,12 @@ def _stability(args: argparse.Namespace) -> int:
 
 def _map(args: argparse.Namespace, comm: MPI.Comm) -> int:
     """``feseg map``: the grid's rows in DIR/map.csv (resumable) and its figures."""
-    from feseg.analysis.regime_map import parse_vary, run_map
+    from feseg.analysis.regime_map import map_base, parse_vary, run_map
 
     if not args.vary:
         raise ConfigError("--vary", "give at least one varied key, e.g. --vary "
                           "density_ratio=1.25:4:8")
-    base = load_config(args.config, args.overrides)
+    base = map_base(args.config, args.overrides)
     varies = [parse_vary(v) for v in args.vary]
     times = None
     if args.stability_times != "auto":
@@ -271,7 +271,8 @@ def _map(args: argparse.Namespace, comm: MPI.Comm) -> int:
         if not args.no_plots:
             from feseg.io.map_plots import base_values, plot_map
 
-            for p in plot_map(out / "map.csv", [v.key for v in varies], base_values(base)):
+            for p in plot_map(out / "map.csv", [v.key for v in varies],
+                              base_values(base.cfg)):
                 print(f"feseg: wrote {p}")
     return 0
 

@@ -12,11 +12,20 @@ import pytest
 from helpers import BINARY
 
 from feseg.analysis import onset_prediction as onset
-from feseg.analysis.regime_map import grid, parse_vary, point_config, run_map
+from feseg.analysis.regime_map import (
+    POINT_SETTINGS,
+    _append,
+    grid,
+    map_base,
+    parse_vary,
+    point_config,
+    read_rows,
+    run_map,
+)
 from feseg.analysis.scene import ColumnPool, column_results, run_column
 from feseg.cli import main
 from feseg.models.column import ChuteModel
-from feseg.params import ConfigError, load_config
+from feseg.params import ConfigError
 from feseg.run import simulate
 
 SMALL = {"mixture": {**BINARY}, "numerics": {"cells": 24, "t_end": 600.0},
@@ -42,7 +51,7 @@ def test_parse_vary_ranges_lists_and_words():
 
 
 def test_point_config_keys_and_their_errors():
-    base = load_config(SMALL)
+    base = map_base(SMALL)
     cfg = point_config(base, {"density_ratio": 3.0, "mixture.composition": 0.2})
     assert cfg["mixture.density_ratios"] == [1.0, 3.0]
     assert cfg["mixture.composition"] == pytest.approx([0.2, 0.8])
@@ -57,6 +66,39 @@ def test_point_config_keys_and_their_errors():
         with pytest.raises(ConfigError) as e:
             point_config(base, point)
         assert e.value.key == key and "map point" in str(e.value)
+
+
+def test_points_resolve_their_own_defaults():
+    """A point is validated from the base's source, so its "auto" defaults are its own: a
+    light-near-base cross-section's lid floor (0.5) and bounds (5e-3) are not a column's, and
+    the section's chord method and fluctuations are not the map's (POINT_SETTINGS)."""
+    section = {**SMALL, "domain": {"kind": "cross-section"},
+               "mixture": {**BINARY, "initial": "light-near-base"},
+               "fluctuations": {"enabled": True},
+               "numerics": {**SMALL["numerics"], "jacobian_lag": 10, "v_rtol": 1e-5}}
+    base = map_base(section)
+    assert base["rheology.pressure_min"] == 0.5 and base["numerics.bounds_tolerance"] == 5e-3
+    cfg = point_config(base, {"chute.theta_deg": 26.0})
+    assert cfg["rheology.pressure_min"] == 1e-3 and cfg["numerics.bounds_tolerance"] == 1e-3
+    assert cfg["numerics.h_rtol"] == pytest.approx(1e-6)  # from its own v_rtol and f_atol
+    assert point_config(base, {"numerics.v_rtol": 1e-7})["numerics.h_rtol"] == pytest.approx(
+        1e-8)
+    for key, value in POINT_SETTINGS.items():
+        assert cfg[key] == value
+
+
+def test_torn_rows_are_dropped_and_appends_start_a_line(tmp_path):
+    """A row cut short by a kill is not a done point, and the next row starts a line."""
+    cols = ["a.b", "status", "t90"]
+    part = tmp_path / "map.rank0.part.csv"
+    _append(part, cols, {"a.b": 1.0, "status": "ok", "t90": 5.0})
+    with part.open("a") as fh:
+        fh.write("2,ok")  # killed mid-row
+    assert [r["a.b"] for r in read_rows(part, cols)] == ["1"]
+    _append(part, cols, {"a.b": 3.0, "status": "ok", "t90": 7.0})
+    assert [r["a.b"] for r in read_rows(part, cols)] == ["1", "3"]
+    with pytest.raises(ConfigError, match="another map"):
+        read_rows(part, ["x.y", "status", "t90"])
 
 
 def test_cli_map_bad_input_exits_2(tmp_path, capsys):
@@ -74,7 +116,7 @@ def test_cli_map_bad_input_exits_2(tmp_path, capsys):
 def test_retargeted_column_is_a_fresh_column():
     """A column built for one scene and re-targeted to another runs that scene as a column
     built for it: the same rows, bit for bit (every varied parameter is a Constant)."""
-    base = load_config(SMALL)
+    base = map_base(SMALL)
     a = point_config(base, {"density_ratio": 3.0, "chute.theta_deg": 28.0})
     b = point_config(base, {"chute.h_min": 16.0, "mixture.initial": "light-near-base",
                             "mixture.composition": 0.3})
@@ -138,11 +180,11 @@ def _read(path):
 
 
 @pytest.mark.mpi
-def test_four_point_map_verdicts_resume_and_ranks(outdir):
+def test_six_point_map_verdicts_resume_and_ranks(outdir):
     """The paper's verdicts on 6 points (a well-mixed and a heavy-near-base start are 1D, the
     light-near-base binary needs 2D, overturning before its column restores the stratification), the
     map resumed (nothing recomputed), and on 2 ranks the CSV of 1 rank."""
-    base = load_config(SMALL)
+    base = map_base(SMALL)
     varies = [parse_vary("mixture.initial=mixed,heavy-near-base,light-near-base"),
               parse_vary("density_ratio=1.5,2")]
     comm = MPI.COMM_WORLD

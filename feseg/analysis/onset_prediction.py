@@ -77,17 +77,19 @@ class Prediction:
     needs_2d: bool
 
 
-def mean_square_amplitude(t: np.ndarray, sigma: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """A^2(t) of dA^2/dt = 2 sigma A^2 + q, A^2(t_0) = 0, exactly for sigma and q linear
-    between the nodes t (G by the trapezoid rule, int q e^{-2G} by the trapezoid rule on a grid
-    fine enough that sigma dt << 1: the caller's)."""
+def mean_square_amplitude(t: np.ndarray, sigma: np.ndarray,
+                          q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A^2, G) on the nodes t: A^2(t) = e^{2G(t)} int_{t_0}^t q(s) e^{-2G(s)} ds of
+    dA^2/dt = 2 sigma A^2 + q, A^2(t_0) = 0, with G = int sigma dt and both integrals by the
+    trapezoid rule (on a grid fine enough that sigma dt << 1: the caller's). The sum is taken
+    in logarithms (np.logaddexp), so that neither a long decay (G << 0) nor a long growth
+    overflows."""
     G = np.concatenate([[0.0], np.cumsum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(t))])
-    # e^{2G(t)} int q e^{-2G}: shifted by the max of G for range, the integral by trapezoid
-    shift = float(G.max(initial=0.0))
-    integrand = q * np.exp(-2.0 * (G - shift))
-    inner = np.concatenate([[0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1])
-                                              * np.diff(t))])
-    return np.exp(2.0 * (G - shift)) * inner, G
+    with np.errstate(divide="ignore"):
+        lf = np.log(np.clip(q, 0.0, None)) - 2.0 * G  # ln(q e^{-2G}) at the nodes
+        piece = np.log(0.5 * np.diff(t)) + np.logaddexp(lf[1:], lf[:-1])  # each interval
+    log_inner = np.concatenate([[-np.inf], np.logaddexp.accumulate(piece)])
+    return np.exp(2.0 * G + log_inner), G
 
 
 def first_time(t: np.ndarray, value: np.ndarray, level: float) -> float:

@@ -14,7 +14,7 @@ import json
 import logging
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +34,7 @@ from feseg.analysis.stability_scan import (
 from feseg.models.column import RETARGETABLE, ChuteModel
 from feseg.params import Config, load_config
 from feseg.stepping.recorder import UnstableStratificationWarning
+from feseg.stepping.stepper import Attempt
 
 #: the height of the pool's reference meshes (ColumnPool.factory)
 REFERENCE_HEIGHT = 1.0
@@ -45,10 +46,14 @@ TARGET = 0.5
 SCAN_WAVELENGTHS = np.geomspace(0.6, 4.0, 7)
 
 
+#: config sections the column does not read
+_NOT_COLUMN = ("output", "domain", "fluctuations", "handoff")
+
+
 def structure_key(cfg: Config) -> str:
     """What a compiled column depends on: the config without its :data:`RETARGETABLE` keys
-    (and without the output section)."""
-    sec = {s: dict(v) for s, v in cfg.sections.items() if s != "output"}
+    and without the sections a column does not read."""
+    sec = {s: dict(v) for s, v in cfg.sections.items() if s not in _NOT_COLUMN}
     for key in RETARGETABLE:
         s, k = key.split(".", 1)
         sec.get(s, {}).pop(k, None)
@@ -100,6 +105,12 @@ def species_order(cfg: Config) -> tuple[str, str]:
     return cfg.names[int(np.argmin(m))], cfg.names[int(np.argmax(m))]
 
 
+def segregates(cfg: Config) -> bool:
+    """Do the species differ in density (else nothing segregates or overturns)?"""
+    m = np.asarray(cfg.masses, dtype=float)
+    return cfg.n_species > 1 and float(m.max()) > float(m.min())
+
+
 def column_results(cfg: Config, rows: list[dict]) -> dict[str, float]:
     """The 1D columns of a map row: t90 (the time the y_com separation of the heaviest and the
     lightest species reaches 90 % of its change to t_end), the final y_com of each species, the
@@ -107,17 +118,18 @@ def column_results(cfg: Config, rows: list[dict]) -> dict[str, float]:
     t = np.array([r["t"] for r in rows])
     out: dict[str, float] = {}
     light, heavy = species_order(cfg)
-    if cfg.n_species > 1:
+    if segregates(cfg):
         sep = np.array([r[f"ycom_{light}"] - r[f"ycom_{heavy}"] for r in rows])
         change = sep - sep[0]
         goal = 0.9 * change[-1]
-        hit = np.flatnonzero(np.abs(change) >= abs(goal)) if goal != 0 else np.array([0])
-        i = int(hit[0]) if hit.size else len(t) - 1
-        if i > 0 and goal != 0:
+        sign = 1.0 if goal >= 0 else -1.0
+        hit = np.flatnonzero(sign * change >= abs(goal))  # the first node past the goal
+        i = int(hit[0]) if hit.size and goal != 0 else -1
+        if i > 0:
             s = (goal - change[i - 1]) / (change[i] - change[i - 1])
             out["t90"] = float(t[i - 1] + s * (t[i] - t[i - 1]))
         else:
-            out["t90"] = float(t[i])
+            out["t90"] = float(t[0]) if i == 0 else math.nan
         # the crossing of an inverted start (the light species below by more than round-off)
         inverted = sep[0] < -1e-6 * cfg["chute.h_min"]
         flips = np.flatnonzero((sep[:-1] < 0) & (sep[1:] >= 0)) if inverted else []
@@ -142,28 +154,32 @@ def horizon(cfg: Config, res1d: dict[str, float]) -> float:
     return float(tc) if math.isfinite(tc) else float(t_end)
 
 
-def _box_wavelengths(width: float, h: float) -> list[float]:
-    """lambda = W/n for n = 1, 2, ... down to 0.4 h (shorter cross-slope modes grow more
+def box_modes(width: float, h: float) -> int:
+    """n_max: the box modes lambda = W/n down to 0.4 h (shorter cross-slope modes grow more
     slowly: lambda_max ~ 1.5 h, docs/instability-2d.md section 3)."""
-    n_max = max(1, int(width / (0.4 * h)))
-    return [width / n for n in range(1, n_max + 1)]
+    return max(1, int(width / (0.4 * h)))
 
 
 @dataclass
 class BaseRates:
-    """sigma at the base times: of the fastest box mode (sigma_W, at lambda_W), and q = 2 r
-    a_eq^2, the noise forcing, at every kept state."""
+    """sigma_n(t) of the box modes lambda = W/n (n = 1..n_max) at the base times, and
+    q_1 = 2 r_1 a_eq^2, mode 1's noise forcing, at every kept state (mode n's is n^2 q_1: the
+    same a_eq^2, a relaxation rate r = k^2 D_w n^2 times mode 1's)."""
 
     times: list[float] = field(default_factory=list)
-    sigma_W: list[float] = field(default_factory=list)
-    lambda_W: list[float] = field(default_factory=list)
+    sigma_n: list[np.ndarray] = field(default_factory=list)  # per base time, n = 1..n_max
     q_times: np.ndarray | None = None
     q: np.ndarray | None = None
+
+    @property
+    def sigma_W(self) -> np.ndarray:
+        """The fastest box mode's rate at each base time."""
+        return np.array([s.max() for s in self.sigma_n])
 
 
 def noise_forcing(cfg: Config, model: ChuteModel, states: Sequence[ColumnState],
                   until: float) -> tuple[np.ndarray, np.ndarray]:
-    """q(t) = 2 r a_eq^2 of the lightest species at every kept state up to ``until``
+    """q_1(t) = 2 r a_eq^2 of the lightest species at every kept state up to ``until``
     (:func:`feseg.analysis.onset_prediction.noise_variance`, ``relaxation_rate`` at lambda = W)."""
     light, _ = species_order(cfg)
     W, Lx, b = cfg["domain.width"], cfg["fluctuations.length_x"], cfg["segregation.b"]
@@ -180,20 +196,15 @@ def noise_forcing(cfg: Config, model: ChuteModel, states: Sequence[ColumnState],
     return np.asarray(ts), np.asarray(qs)
 
 
-def box_rate(stab: FourierStability, model: ChuteModel, states: Sequence[ColumnState],
-             t: float, width: float) -> tuple[float, float]:
-    """(sigma_W, lambda_W): the rightmost growth rate over lambda = W/n on the column state at
+def box_rates(stab: FourierStability, model: ChuteModel, states: Sequence[ColumnState],
+              t: float, width: float, n_max: int) -> np.ndarray:
+    """sigma_n, n = 1..n_max: the rightmost growth rate at lambda = W/n on the column state at
     t (on the integrator's polynomial between the kept states)."""
     x, h = state_at(states, t)
     model.set_height(h)
     model.w.x.array[:] = x
     set_base_from_column(stab, model)
-    best = (-math.inf, math.nan)
-    for lam in _box_wavelengths(width, h):
-        s = rightmost(stab, lam, TARGET).real
-        if s > best[0]:
-            best = (s, lam)
-    return best
+    return np.array([rightmost(stab, width / n, TARGET).real for n in range(1, n_max + 1)])
 
 
 def most_unstable(stab: FourierStability, model: ChuteModel, states: Sequence[ColumnState],
@@ -220,27 +231,41 @@ def default_base_times(t_start: float, until: float) -> list[float]:
     return [*out, float(until)]
 
 
-def _rate_curve(t0: float, rates: BaseRates, grid: np.ndarray, from_rest: bool) -> np.ndarray:
-    """sigma_W on ``grid``: linear between base times, constant after the last, and before the
+def _rate_curve(t0: float, times: Sequence[float], sigma: Sequence[float], grid: np.ndarray,
+                from_rest: bool) -> np.ndarray:
+    """sigma on ``grid``: linear between base times, constant after the last, and before the
     first a ramp from 0 at t0 for a start from rest (no flow, no growth) or constant."""
-    bt, bs = np.asarray(rates.times), np.asarray(rates.sigma_W)
+    bt, bs = np.asarray(times, dtype=float), np.asarray(sigma, dtype=float)
     if from_rest:
-        bt, bs = np.r_[t0, bt], np.r_[0.0, bs]
+        keep = bt > t0
+        bt, bs = np.r_[t0, bt[keep]], np.r_[0.0, bs[keep]]
     return np.interp(grid, bt, bs)
 
 
-def prediction(cfg: Config, rates: BaseRates, until: float) -> onset.Prediction:
-    """The onset prediction on a fine grid to ``until`` (sigma dt <= 0.02 at sigma ~ 0.05)."""
+def prediction(cfg: Config, rates: BaseRates, until: float) -> tuple[onset.Prediction, int]:
+    """The onset prediction on a fine grid to ``until`` (sigma dt <= 0.02 at sigma ~ 0.05) of
+    every box mode, each with its own rate and forcing; returns the first to overturn (or,
+    if none does, the one with the most e-folds) and its n."""
     t0 = cfg["numerics.t_start"]
     grid = np.linspace(t0, until, max(64, int((until - t0) / 0.4) + 1))
-    sig = _rate_curve(t0, rates, grid, cfg["mixture.initial_velocity"] == "rest")
-    q = np.interp(grid, rates.q_times, rates.q)
-    return onset.predict(grid, sig, q, until)
+    q1 = np.interp(grid, rates.q_times, rates.q)
+    from_rest = cfg["mixture.initial_velocity"] == "rest"
+    sig = np.array(rates.sigma_n)  # (base times, modes)
+    preds = [(onset.predict(grid, _rate_curve(t0, rates.times, sig[:, n - 1], grid, from_rest),
+                            n * n * q1, until), n) for n in range(1, sig.shape[1] + 1)]
+
+    def first(pn: tuple[onset.Prediction, int]) -> tuple[float, float]:
+        """Earliest overturn first, then the most e-folds."""
+        p = pn[0]
+        return (p.t_overturn if math.isfinite(p.t_overturn) else math.inf, -p.efolds)
+
+    return min(preds, key=first)
 
 
-def _keep_states(states: list[ColumnState]):
+def _keep_states(states: list[ColumnState]) -> Callable[[float, float, Attempt], None]:
     """An ``on_attempt`` that stores every accepted state."""
-    def keep(t_n: float, dt: float, a: object) -> None:
+    def keep(t_n: float, dt: float, a: Attempt) -> None:
+        """Store the state of an accepted attempt."""
         if a.why is None and a.state is not None:
             states.append(ColumnState(a.state.t, a.state.x.copy(), a.state.h))
     return keep
@@ -266,7 +291,9 @@ def run_column(cfg: Config, pool: ColumnPool, outdir: Path | None,
         log.setLevel(level)
     if keep:  # the initial state, set again (the same numbers) on the same model
         model = res.model
-        h0 = model.set_initial_state(cfg)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # warned (or not) by the run already
+            h0 = model.set_initial_state(cfg)
         states.insert(0, ColumnState(cfg["numerics.t_start"], model.w.x.array.copy(), h0))
     return res, states
 
@@ -277,34 +304,33 @@ def stability_results(cfg: Config, pool: ColumnPool, model: ChuteModel,
     """The verdict columns of a map row. Base times: ``base_times`` (all of them), or the
     default FIRST_BASE_TIME * 2^i and the horizon ``until``, stopping early once
     sigma_W <= 0 at two base times in a row (a stable column stays stable). Between base
-    times sigma_W is linear, after the last one constant (module :func:`prediction`)."""
+    times each sigma_n is linear, after the last one constant (:func:`prediction`)."""
     stab = pool.stability(cfg)
     W = cfg["domain.width"]
+    n_max = box_modes(W, cfg["chute.h_min"])
     rates = BaseRates()
     rates.q_times, rates.q = noise_forcing(cfg, model, states, until)
     auto = base_times is None
     times = (default_base_times(cfg["numerics.t_start"], until) if auto
              else sorted(float(t) for t in base_times))
     for t in times:
-        s, lam = box_rate(stab, model, states, t, W)
         rates.times.append(t)
-        rates.sigma_W.append(s)
-        rates.lambda_W.append(lam)
-        if auto and len(rates.sigma_W) >= 2 and max(rates.sigma_W[-2:]) <= 0.0:
+        rates.sigma_n.append(box_rates(stab, model, states, t, W, n_max))
+        if auto and len(rates.times) >= 2 and max(rates.sigma_W[-2:]) <= 0.0:
             break
-    pred = prediction(cfg, rates, until)
+    pred, n = prediction(cfg, rates, until)
     i = int(np.argmax(rates.sigma_W))
     lam_max, sig_max = most_unstable(stab, model, states, rates.times[i])
-    return {"sigma_max": sig_max, "lambda_max": lam_max, "sigma_W": rates.sigma_W[i],
-            "lambda_W": rates.lambda_W[i], "efolds": pred.efolds, "a_seed": pred.a_seed,
-            "t_amp05": pred.t_amp05, "t_overturn": pred.t_overturn,
-            "needs_2d": int(pred.needs_2d),
+    return {"sigma_max": sig_max, "lambda_max": lam_max, "sigma_W": float(rates.sigma_W[i]),
+            "lambda_W": W / (1 + int(np.argmax(rates.sigma_n[i]))), "mode": n,
+            "efolds": pred.efolds, "a_seed": pred.a_seed, "t_amp05": pred.t_amp05,
+            "t_overturn": pred.t_overturn, "needs_2d": int(pred.needs_2d),
             "base_times": ";".join(f"{t:g}" for t in rates.times)}
 
 
 #: the verdict columns, empty (nan) without the stability analysis
-VERDICT_COLUMNS = ("sigma_max", "lambda_max", "sigma_W", "lambda_W", "efolds", "a_seed",
-                   "t_amp05", "t_overturn", "needs_2d", "base_times")
+VERDICT_COLUMNS = ("sigma_max", "lambda_max", "sigma_W", "lambda_W", "mode", "efolds",
+                   "a_seed", "t_amp05", "t_overturn", "needs_2d", "base_times")
 
 
 def evaluate(cfg: Config, pool: ColumnPool, stability: bool = True,
@@ -314,7 +340,7 @@ def evaluate(cfg: Config, pool: ColumnPool, stability: bool = True,
     run gives ``status`` = its reason and nan results (a map goes on)."""
     from feseg.run import SimulationError
 
-    want = stability and cfg.n_species > 1
+    want = stability and segregates(cfg)
     try:
         res, states = run_column(cfg, pool, outdir, keep=want)
     except SimulationError as e:
@@ -326,11 +352,12 @@ def evaluate(cfg: Config, pool: ColumnPool, stability: bool = True,
                                          horizon(cfg, row), base_times))
         except RuntimeError as e:  # SLEPc did not converge
             row["status"] = "stability failed: " + str(e).replace(",", ";")[:200]
-    elif stability:  # one species: nothing to overturn
+    elif stability:  # one species, or equal densities: nothing to overturn
         row.update({k: math.nan for k in VERDICT_COLUMNS}, needs_2d=0, base_times="")
     return row
 
 
-__all__ = ["FIRST_BASE_TIME", "VERDICT_COLUMNS", "BaseRates", "ColumnPool", "column_results",
-           "default_base_times", "evaluate", "horizon", "prediction", "run_column",
-           "species_order", "stability_results", "structure_key"]
+__all__ = ["FIRST_BASE_TIME", "VERDICT_COLUMNS", "BaseRates", "ColumnPool", "box_modes",
+           "box_rates", "column_results", "default_base_times", "evaluate", "horizon",
+           "prediction", "run_column", "segregates", "species_order", "stability_results",
+           "structure_key"]

@@ -21,10 +21,11 @@ from feseg.reference.paper_cases import PAPER_CASES
 
 LABELS = {"density_ratio": r"density ratio $\rho_H/\rho_L$", "chute.theta_deg": r"$\theta$ (deg)",
           "chute.h_min": r"$h_{\min}/d$", "mixture.initial": "initial state",
-          "mixture.composition": "light fraction"}
+          "mixture.composition": "first species' fraction"}
 
 
 def _num(v: str) -> float:
+    """A CSV cell as a float (nan if it is not a number)."""
     try:
         return float(v)
     except ValueError:
@@ -41,10 +42,12 @@ def _axis(rows: list[dict], key: str) -> tuple[list[str], np.ndarray, bool]:
 
 
 def _field(rows: list[dict], name: str) -> np.ndarray:
+    """One column of the rows as floats."""
     return np.array([_num(r.get(name, "nan")) for r in rows])
 
 
 def _n_species(rows: list[dict]) -> int:
+    """The species count of a map (its ycom_ columns)."""
     return sum(k.startswith("ycom_") for k in rows[0])
 
 
@@ -69,12 +72,14 @@ def _paper_points(rows: list[dict], a: str, b: str, fixed: dict,
 
 
 def _same(x: Any, v: str) -> bool:
+    """Does a case's value equal a CSV cell (words exactly, numbers to 1e-6)?"""
     if isinstance(x, str):
         return x == v
     return math.isclose(float(x), _num(v), rel_tol=1e-6)
 
 
 def _pos(value: Any, vals: list[str], pos: np.ndarray, numeric: bool) -> float:
+    """A value's position on an axis (numeric, or the index of a word)."""
     if numeric:
         return float(value)
     return float(pos[vals.index(value)]) if value in vals else math.nan
@@ -199,6 +204,7 @@ def base_values(cfg: Any) -> dict:
 
 
 def _safe(key: str) -> str:
+    """A key as a file-name part."""
     return key.replace(".", "_")
 
 

@@ -63,7 +63,8 @@ RETARGETABLE = frozenset({
     "mixture.initial", "mixture.interface_width", "mixture.initial_velocity",
     "segregation.c", "segregation.b", "rheology.phi_max", "rheology.beta",
     "rheology.a_constant", "rheology.pressure_min", "numerics.t_start", "numerics.t_end",
-    "numerics.dt", "numerics.dt_max", "numerics.v_rtol", "numerics.f_atol"})
+    "numerics.dt", "numerics.dt_max", "numerics.dt_min", "numerics.v_rtol", "numerics.f_atol",
+    "numerics.h_rtol", "numerics.bounds_tolerance", "numerics.max_rejections"})
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """The cases of Kumawat, Sahu & Tripathi (arXiv:2407.13412) that the regime maps mark, in the
 map's own keys (``density_ratio`` is the heaviest species' ratio, ``mixture.composition`` of a
-binary mixture the light species' fraction), with what the paper found: the 1D model matches
+binary mixture the first (light) species' fraction), with what the paper found: the 1D model matches
 the DEM ("1D"), or the DEM overturns in the y-z plane ("2D": the light-near-base starts, the
 paper's section 7)."""
 
