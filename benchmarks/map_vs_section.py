@@ -3,9 +3,9 @@
 noisy 2D members of ``benchmarks.onset_fluctuations`` (the grains' fluctuations as the only
 seed, 1 d cells, W = 20 d).
 
-The scenes: the demo's case (binary, ratio 2, 25 deg, h_min = 24, its 8-member ensemble) and
-three away from the paper's cases: a shallow layer (h_min = 12), a steep chute (29 deg) and a
-low density ratio (1.5), each with members 1 and 2:
+The scenes: the demo's case (binary, ratio 2, 25 deg, h_min = 24, its 8-member ensemble), the
+ternary demo (1:2:3, its 4 members) and three away from the paper's cases: a shallow layer
+(h_min = 12), a steep chute (29 deg) and a low density ratio (1.5), each with members 1 and 2:
 
     .venv/bin/python -m benchmarks.onset_fluctuations --seeds 1:2 --cells 12 --cells-z 20 \\
         --t-end 800 --set chute.h_min=12 --tag map_h12
@@ -16,10 +16,10 @@ low density ratio (1.5), each with members 1 and 2:
     .venv/bin/python -m benchmarks.map_vs_section
 
 The prediction is the map's (:func:`feseg.analysis.scene.evaluate`) on the column of the
-section's config (``demos/configs/section_binary_r2_25deg_light_near_base.toml``) with the
-scene's keys. It prints the table and writes ``benchmarks/results/map_vs_section.csv``; the
-comparison is printed, not asserted (the map's own predictions are asserted in
-tests/test_regime_map.py).
+section's config (``demos/configs/section_{binary_r2,ternary_321}_25deg_light_near_base.toml``,
+with their lid floors p_min = 0.5 and 1: like with like) with the scene's keys. It prints the
+table and writes ``benchmarks/results/map_vs_section.csv``; the comparison is printed, not
+asserted (the map's own predictions are asserted in tests/test_regime_map.py).
 """
 
 from __future__ import annotations
@@ -37,12 +37,16 @@ from benchmarks.onset_fluctuations import CONFIGS, RESULTS
 from feseg.analysis.regime_map import map_base, point_config
 from feseg.analysis.scene import ColumnPool, evaluate
 
-#: (scene, map point, the ensemble's tag)
+#: (scene, map point, the ensemble's tag, the case of benchmarks.onset_fluctuations)
 SCENES = [
-    ("demo: ratio 2, 25 deg, h 24", {}, "binary_tau2_lx20"),
-    ("shallow: h_min = 12", {"chute.h_min": 12.0}, "map_h12"),
-    ("steep: 29 deg", {"chute.theta_deg": 29.0}, "map_th29"),
-    ("low ratio: 1.5", {"density_ratio": 1.5}, "map_r1p5"),
+    ("demo: ratio 2, 25 deg, h 24", {}, "binary_tau2_lx20", "binary"),
+    # the column at 0.5 d (48 cells on 12 d: the f bounds fail at t = 198 at the top)
+    ("shallow: h_min = 12", {"chute.h_min": 12.0, "numerics.cells": 24}, "map_h12", "binary"),
+    ("steep: 29 deg", {"chute.theta_deg": 29.0}, "map_th29", "binary"),
+    ("low ratio: 1.5", {"density_ratio": 1.5}, "map_r1p5", "binary"),
+    # to t = 450: the section config's column (p_min = 1, graded to the lid) leaves the f
+    # bounds at t = 455, under its thin pure-light top layer
+    ("ternary 1:2:3, 25 deg, h 24", {"numerics.t_end": 450.0}, "ternary_tau2_lx20", "ternary"),
 ]
 
 
@@ -63,15 +67,18 @@ def _stat(v: np.ndarray) -> tuple[float, float]:
 
 def main() -> None:
     """The table (printed) and its CSV."""
-    base = map_base(CONFIGS["binary"])
+    bases = {case: map_base(CONFIGS[case]) for case in ("binary", "ternary")}
     pool = ColumnPool(prefix="map_vs_section_")
     out_rows = []
     print(f"{'scene':30s} {'t05 map':>8s} {'t05 2D':>14s} {'t_ov map':>9s} {'t_cross 2D':>16s}"
           f" {'diff':>7s}  members")
-    for name, point, tag in SCENES:
+    for name, point, tag, case in SCENES:
         tic = time.perf_counter()
-        row = evaluate(point_config(base, point), pool)
+        row = evaluate(point_config(bases[case], point), pool)
         wall = time.perf_counter() - tic
+        if row["status"] != "ok":
+            print(f"{name:30s} {row['status']}")
+            continue
         ens = ensemble(tag)
         m05, s05 = _stat(ens["t_amp_0.05"]) if ens else (math.nan, math.nan)
         mx, sx = _stat(ens["t_cross"]) if ens else (math.nan, math.nan)
