@@ -37,7 +37,7 @@ from feseg.params import Config, ConfigError, load_config, parse_override
 #: the map's result columns, after the varied keys
 RESULT_COLUMNS_1D = ("status", "t90", "t_cross_1d", "v_avg_peak")
 #: a point's diagnostics rows: every max(output.every, (t_end - t_start) / ROWS)
-ROWS = 200
+ROWS = 100
 
 
 @dataclass
