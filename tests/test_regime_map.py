@@ -203,6 +203,14 @@ def test_six_point_map_verdicts_resume_and_ranks(outdir):
     lnb15 = next(r for r in rows if r["density_ratio"] == "1.5" and r["needs_2d"] == "1")
     assert float(lnb15["sigma_W"]) < float(lnb["sigma_W"])
     assert float(lnb15["t_overturn"]) > float(lnb["t_overturn"])
+    if comm.rank == 0:  # the figure: one pair of keys, the paper's 1:2 cases marked
+        from feseg.io.map_plots import base_values, plot_map
+
+        figs = plot_map(outdir / "map" / "map.csv", [v.key for v in varies],
+                        base_values(base.cfg))
+        assert [f.name for f in figs] == ["map_mixture_initial__density_ratio.png"]
+        assert figs[0].stat().st_size > 10_000
+    comm.Barrier()
     before = (outdir / "map" / "map.csv").read_text()
     again = run_map(base, varies, outdir / "map", comm, progress=False)
     assert again == rows and (outdir / "map" / "map.csv").read_text() == before

@@ -154,9 +154,9 @@ def plot_pair(rows: list[dict], keys: list[str], a: str, b: str, path: Path,
         ax.set_xlabel(LABELS.get(a, a))
         ax.set_ylabel(LABELS.get(b, b))
         if not na:
-            ax.set_xticks(pa, va)
+            ax.set_xticks(pa, va, rotation=15)
         if not nb:
-            ax.set_yticks(pb, vb)
+            ax.set_yticks(pb, vb, rotation=60, va="center")
         if failed.any():
             ax.plot(X[failed], Y[failed], "x", color="0.5", ms=8)
         for ca, cb, label in cases:
