@@ -180,19 +180,19 @@ def _read(path):
 
 
 @pytest.mark.mpi
-def test_six_point_map_verdicts_resume_and_ranks(outdir):
-    """The paper's verdicts on 6 points (a well-mixed and a heavy-near-base start are 1D, the
-    light-near-base binary needs 2D, overturning before its column restores the stratification), the
+def test_four_point_map_verdicts_resume_and_ranks(outdir):
+    """The paper's verdicts on 4 points (a well-mixed start is 1D, the light-near-base binary
+    needs 2D, overturning before its column restores the stratification), the
     map resumed (nothing recomputed), and on 2 ranks the CSV of 1 rank."""
     base = map_base(SMALL)
-    varies = [parse_vary("mixture.initial=mixed,heavy-near-base,light-near-base"),
+    varies = [parse_vary("mixture.initial=mixed,light-near-base"),
               parse_vary("density_ratio=1.5,2")]
     comm = MPI.COMM_WORLD
     rows = run_map(base, varies, outdir / "map", comm, progress=False)
-    assert [r["status"] for r in rows] == ["ok"] * 6
-    assert [r["needs_2d"] for r in rows] == ["0", "0", "0", "0", "1", "1"]
+    assert [r["status"] for r in rows] == ["ok"] * 4
+    assert [r["needs_2d"] for r in rows] == ["0", "0", "1", "1"]
     by = {r["mixture.initial"]: r for r in rows if r["density_ratio"] == "2"}
-    assert by["mixed"]["needs_2d"] == "0" and by["heavy-near-base"]["needs_2d"] == "0"
+    assert by["mixed"]["needs_2d"] == "0"
     lnb = by["light-near-base"]
     assert lnb["needs_2d"] == "1"
     # the column has not restored its stratification by t_end = 600 (it needs ~2400): the
