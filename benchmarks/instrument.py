@@ -124,8 +124,8 @@ def recorded_run(overrides: dict, base: dict | None = None, scalars: bool = True
             super().__init__(*args, **kwargs)
             models.append(self)
 
-        def solve(self):
-            reason, its, lits = super().solve()
+        def solve(self, reuse_jacobian: bool = False):
+            reason, its, lits = super().solve(reuse_jacobian)
             solves.append((int(reason), int(its), float(self.h)))
             return reason, its, lits
 

@@ -6,6 +6,8 @@ options go the same way, under the model's prefix ``feseg_chute_``:
 
     .venv/bin/python -m benchmarks.solver_levers --cells 24 --cells-z 20 --t-end 600
     .venv/bin/python -m benchmarks.solver_levers --cells 24 --cells-z 20 --t-end 600 --lag 20
+    .venv/bin/python -m benchmarks.solver_levers --cells 24 --cells-z 20 --t-end 600 \
+        --contraction 0.3
     .venv/bin/python -m benchmarks.solver_levers --cells 24 --cells-z 20 --t-end 20 \\
         --jacobian-quadrature 4
     PETSC_OPTIONS="-feseg_chute_mat_mumps_icntl_35 1 -feseg_chute_mat_mumps_cntl_7 1e-8 \\
@@ -64,6 +66,7 @@ def model_with_jacobian_quadrature(degree: int) -> type[CrossSectionModel]:
                 multiplier=q * self.ds_top,
                 J=ufl.derivative(lower_quadrature(self.F, degree), self.w))
             self.snes = self.problem.solver
+            self.install_newton_rules()
             attach_splits(self.snes, self.W, self.pm, multiplier=True)
 
     return Lowered
@@ -78,14 +81,20 @@ def main() -> None:
     ap.add_argument("--lag", type=int, default=0, help="numerics.jacobian_lag (0: the config's)")
     ap.add_argument("--jacobian-quadrature", type=int, default=0,
                     help="the Jacobian's quadrature degree (0: the residual's)")
+    ap.add_argument("--contraction", type=float, default=0.0,
+                    help="numerics.jacobian_contraction (0: the config's lag)")
+    ap.add_argument("--newton-stop", default="", help="numerics.newton_stop (the config's)")
     a = ap.parse_args()
     over = {"output.progress_every_s": 0.0, "output.xdmf_every": 1e9,
             "output.checkpoint_every": 1e9, "output.profile_times": [],
             "numerics.t_end": a.t_end}
     for key, v in (("numerics.cells", a.cells), ("numerics.cells_z", a.cells_z),
-                   ("numerics.jacobian_lag", a.lag)):
+                   ("numerics.jacobian_lag", a.lag),
+                   ("numerics.jacobian_contraction", a.contraction)):
         if v:
             over[key] = v
+    if a.newton_stop:
+        over["numerics.newton_stop"] = a.newton_stop
     cfg = load_config(CONFIGS["binary"], over)
     cls = (model_with_jacobian_quadrature(a.jacobian_quadrature) if a.jacobian_quadrature
            else CrossSectionModel)
@@ -97,7 +106,15 @@ def main() -> None:
         yl, yh = (np.array([r[f"ycom_{n}"] for r in rows]) for n in ("light", "heavy"))
         print(f"wall {time.perf_counter() - tic:.1f} s (solve {s.solve_s:.1f}), steps {s.steps} "
               f"({s.rejected} rejected), Newton {s.newton_its}, t_cross "
-              f"{crossing(t, yl, yh):.3f}, y_com at {t[-1]:g}: {yl[-1]:.4f} / {yh[-1]:.4f}")
+              f"{crossing(t, yl, yh):.3f}, y_com at {t[-1]:g}: {yl[-1]:.4f} / {yh[-1]:.4f}, "
+              f"Jacobians {_jacobians(res.model)}, inventory drift "
+              f"{np.ptp([r['mean_f_light'] for r in rows]):.2e}")
+
+
+def _jacobians(model: CrossSectionModel) -> str:
+    """The Jacobian builds of the contraction rule (PETSc's -log_view counts the lag's)."""
+    pol = model.jacobian_policy
+    return "see -log_view" if pol is None else f"{pol.builds} {dict(pol.why)}"
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from petsc4py import PETSc
 import numpy as np
 from dolfinx import fem, mesh
 
+from feseg.fem.newton import JacobianOnContraction, StopOnTimeTolerance
 from feseg.params import Config
 from feseg.physics.closures import illposed_indicator
 from feseg.stepping.recorder import RecordedModel
@@ -59,6 +60,12 @@ class ModelBase:
 
     #: how many solves were retried so far
     fresh_jacobian_retries = 0
+
+    #: the Jacobian's rebuild rule (:meth:`install_newton_rules`); None: the lag options
+    jacobian_policy = None
+
+    #: the Newton stop at the step's tolerance (:meth:`install_newton_rules`); None: residual
+    newton_stop = None
 
     @contextlib.contextmanager
     def state_at(self, state: np.ndarray, h: float) -> Iterator[None]:
@@ -107,9 +114,13 @@ class ModelBase:
         """(min, max) over all ranks of every f_i (f_N = 1 - sum included); None for N = 1."""
         if self.N == 1:
             return None
-        fv = self.species_values(state)
-        lo = self.comm.allreduce(fv.min(initial=np.inf), op=MPI.MIN)
-        hi = self.comm.allreduce(fv.max(initial=-np.inf), op=MPI.MAX)
+        fu = state[self.idx_f].reshape(-1, self.N - 1)
+        last = 1.0 - fu.sum(axis=1)
+        lo = min(fu.min(initial=np.inf), last.min(initial=np.inf))
+        hi = max(fu.max(initial=-np.inf), last.max(initial=-np.inf))
+        if self.comm.size > 1:  # (a pickled allreduce costs ~50 us even on one rank)
+            lo = self.comm.allreduce(lo, op=MPI.MIN)
+            hi = self.comm.allreduce(hi, op=MPI.MAX)
         return float(lo), float(hi)
 
     def error_norm(self, e: np.ndarray, new: np.ndarray) -> float:
@@ -123,35 +134,95 @@ class ModelBase:
         ev, vmax, ef = glob
         return float(max(ev / (nu["v_rtol"] * max(vmax, 1e-2)), ef / nu["f_atol"]))
 
-    def solve(self) -> tuple[int, int, int]:
+    def install_newton_rules(self) -> None:
+        """This model's Newton rules on its SNES (docs/work-precision-2d.md section 6):
+
+        * ``numerics.jacobian_contraction`` > 0: :attr:`jacobian_policy`, a
+          :class:`feseg.fem.newton.JacobianOnContraction` (else None: the lag options rule);
+        * ``numerics.newton_stop = "step"``: :attr:`newton_stop`, the convergence test
+          :class:`feseg.fem.newton.StopOnTimeTolerance` in the norm :meth:`iterate_error`."""
+        nu = self.cfg.sections["numerics"]
+        self.jacobian_policy = None
+        if nu["jacobian_contraction"] > 0:
+            self.jacobian_policy = JacobianOnContraction(nu["jacobian_contraction"])
+            self.jacobian_policy.install(self.snes)
+        self.newton_stop = None
+        if nu["newton_stop"] == "step":
+            self.newton_stop = StopOnTimeTolerance(self.iterate_error, lambda: self.w.x.array,
+                                                   nu)
+            self.newton_stop.install(self.snes)
+
+    def iterate_error(self, d: np.ndarray, new: np.ndarray) -> float:
+        """A Newton step ``d`` at the iterate ``new`` in the stepper's scaled error norm
+        (:meth:`error_norm`; 1 = the time step's tolerance)."""
+        return ModelBase.error_norm(self, d, new)
+
+    def solve(self, reuse_jacobian: bool = False) -> tuple[int, int, int]:
         """One Newton solve from the current ``w``; (reason, Newton its, linear its).
 
-        With ``numerics.jacobian_lag`` > 1 a failed solve is retried once from the same start
+        A Newton that keeps its Jacobian (``numerics.jacobian_lag`` > 1, or a
+        ``numerics.jacobian_contraction``) retries a failed solve once from the same start
         with a fresh Jacobian at every iteration: the stale factorisation a chord method keeps
         (across steps, with ``jacobian_lag_persists``) can fail where Newton converges, and it
         would fail again at every smaller dt (seen in the ternary cross-section at t = 339,
-        docs/model-2d.md). The iteration counts include both solves."""
-        lag = self.cfg["numerics.jacobian_lag"]
-        x0 = self.w.x.array.copy() if lag > 1 and self.retry_with_fresh_jacobian else None
-        self.problem.solve()
-        s = self.snes
-        reason, its, lits = (s.getConvergedReason(), s.getIterationNumber(),
-                             s.getLinearSolveIterations())
+        docs/model-2d.md). The iteration counts include both solves.
+
+        ``reuse_jacobian`` (a re-solve at the next iterate of the layer height, a relative
+        change below 1e-5): with a Jacobian of every iteration (lag 1) the solve iterates on
+        the last factorisation instead (a chord step; it converges to the same tolerances in
+        one or two iterations, :meth:`_newton_on_last_jacobian`), retried with fresh
+        Jacobians if it fails. A kept Jacobian is reused by its own rule already."""
+        lag, policy = self.cfg["numerics.jacobian_lag"], self.jacobian_policy
+        chord = reuse_jacobian and lag == 1 and policy is None
+        retry = ((lag > 1 or policy is not None) and self.retry_with_fresh_jacobian) or chord
+        x0 = self.w.x.array.copy() if retry else None
+        if self.newton_stop is not None:  # a height re-solve: to the residual tolerances
+            self.newton_stop.enabled = not reuse_jacobian
+        reason, its, lits = self._newton_on_last_jacobian() if chord else self._newton()
         if reason < 0 and x0 is not None:
             self.w.x.array[:] = x0
-            opts, key = PETSc.Options(), f"{s.getOptionsPrefix() or ''}snes_lag_jacobian"
-            opts[key] = 1
-            s.setFromOptions()
-            try:
-                self.problem.solve()
-            finally:
-                opts[key] = lag
-                s.setFromOptions()
+            r2, i2, l2 = self._newton() if chord else self._newton_with_fresh_jacobians(lag)
             self.fresh_jacobian_retries += 1
-            reason = s.getConvergedReason()
-            its += s.getIterationNumber()
-            lits += s.getLinearSolveIterations()
+            reason, its, lits = r2, its + i2, lits + l2
         return reason, its, lits
+
+    def _newton(self) -> tuple[int, int, int]:
+        """One SNES solve from ``w``: (reason, Newton its, linear its)."""
+        self.problem.solve()
+        s = self.snes
+        return s.getConvergedReason(), s.getIterationNumber(), s.getLinearSolveIterations()
+
+    def _newton_on_last_jacobian(self) -> tuple[int, int, int]:
+        """:meth:`_newton` on the matrix and factorisation as they are: the Jacobian callback
+        leaves the matrix untouched for it (an unchanged matrix state is not refactorised by
+        the PC), then the callback is restored. PETSc's ``snes_lag_jacobian`` -1 cannot be
+        set from options (nor through petsc4py)."""
+        s = self.snes
+        A, P, (jac, args, kargs) = s.getJacobian()
+        s.setJacobian(_keep_matrix, A, P)
+        try:
+            return self._newton()
+        finally:
+            s.setJacobian(jac, A, P, args=args, kargs=kargs)
+
+    def _newton_with_fresh_jacobians(self, lag: int) -> tuple[int, int, int]:
+        """:meth:`_newton` with a fresh Jacobian at every iteration: ``snes_lag_jacobian`` 1
+        for it (then ``lag`` again), or the contraction policy forced."""
+        if self.jacobian_policy is not None:
+            self.jacobian_policy.force = True
+            try:
+                return self._newton()
+            finally:
+                self.jacobian_policy.force = False
+        s = self.snes
+        opts, key = PETSc.Options(), f"{s.getOptionsPrefix() or ''}snes_lag_jacobian"
+        opts[key] = 1
+        s.setFromOptions()
+        try:
+            return self._newton()
+        finally:
+            opts[key] = lag
+            s.setFromOptions()
 
     def species_values(self, arr: np.ndarray) -> np.ndarray:
         """Nodal values of all N species, shape (n_nodes, N), from a state array."""
@@ -159,6 +230,10 @@ class ModelBase:
             return np.ones((1, 1))
         fu = arr[self.idx_f].reshape(-1, self.N - 1)
         return np.column_stack([fu, 1.0 - fu.sum(axis=1)])
+
+
+def _keep_matrix(_snes: PETSc.SNES, _x: PETSc.Vec, _A: PETSc.Mat, _P: PETSc.Mat) -> None:
+    """A SNES Jacobian callback that keeps the last Jacobian (and so its factorisation)."""
 
 
 def core_integrands(cl: Any, y: Any, illposed: Any, names: list[str]) -> dict[str, Any]:

@@ -150,7 +150,39 @@ class ChuteModel(ModelBase):
             self.F, self.w, bcs=self.bcs, petsc_options_prefix=prefix,
             petsc_options=newton_options(nu, comm, saddle_point=False))
         self.snes = self.problem.solver
+        self._residual_without_lifting()
+        self.install_newton_rules()
         self._build_diagnostics(dx)
+
+    def _residual_without_lifting(self) -> None:
+        """The SNES residual of DOLFINx's NonlinearProblem without its lifting: F(x) assembled,
+        the Dirichlet rows set to x - g. The lifting adds J[:, bc] (g - x[bc]), exactly zero
+        for an iterate that meets the (homogeneous) conditions, which every iterate here does
+        (the predictor combines states that meet them, and a Newton step keeps them), and it
+        was a quarter of the residual's cost in a column. An iterate that does not meet them
+        gets DOLFINx's own residual."""
+        b, (full, args, kargs) = self.snes.getFunction()
+        F, bcs = kargs["residual"], kargs["bcs"]
+        if any(np.any(bc.g.x.array != 0.0) for bc in bcs):
+            return
+        rows = np.concatenate([bc.dof_indices()[0] for bc in bcs])
+        w = self.w
+
+        def residual(snes: PETSc.SNES, x: PETSc.Vec, res: PETSc.Vec) -> None:
+            x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            with x.localForm() as xl:
+                xa = xl.array_r
+                if np.any(xa[rows] != 0.0):
+                    return full(snes, x, res, *args, **kargs)
+                w.x.array[:] = xa
+            with res.localForm() as rl:
+                rl.set(0.0)
+            dolfinx.fem.petsc.assemble_vector(res, F)
+            res.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            dolfinx.fem.petsc.set_bc(res, bcs, x0=x, alpha=-1.0)
+            res.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+
+        self.snes.setFunction(residual, b)
 
     def retarget(self, cfg: Config) -> None:
         """Make this model (its compiled forms, solver and mesh) the column of ``cfg``, a
@@ -160,6 +192,8 @@ class ChuteModel(ModelBase):
         if self.N != cfg.n_species:
             raise ValueError(f"retarget: {cfg.n_species} species, the model has {self.N}")
         set_constants(self.par, self.mass_c, cfg)
+        if self.jacobian_policy is not None:
+            self.jacobian_policy.reset()
         self.cfg = self.physics.cfg = cfg
         self.masses = [float(m) for m in cfg.masses]
         self.theta = cfg.theta

@@ -267,6 +267,13 @@ class CrossSectionModel(ModelBase):
             err = max(err, self.plane_error(e, new) / r)
         return err
 
+    def iterate_error(self, d: np.ndarray, new: np.ndarray) -> float:
+        """A Newton step in the stepper's scaled norm, the in-plane term included (no
+        fluctuation filter: this is the solve's error, not the noise's)."""
+        err = ModelBase.error_norm(self, d, new)
+        r = self.cfg["numerics.plane_rtol"]
+        return max(err, self.plane_error(d, new) / r) if r > 0.0 else err
+
     def controlled_species_error(self, e_f: np.ndarray) -> np.ndarray:
         """The species error (filtered, on the species space's dofs) that the step control
         judges with fluctuations: e_f itself, the section being already the x-average over
@@ -337,6 +344,7 @@ class CrossSectionModel(ModelBase):
             self.F, self.w, self.bcs, self.pm, petsc_options_prefix=self.prefix,
             petsc_options=opts, multiplier=q * self.ds_top)
         self.snes = self.problem.solver
+        self.install_newton_rules()
         attach_splits(self.snes, self.W, self.pm, multiplier=True)
 
     # ------------------------------------------------------------------ stepper interface

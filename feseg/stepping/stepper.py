@@ -10,7 +10,8 @@ that the state's own packing fraction gives, ``bounds(state)`` of the concentrat
    h^p likewise;
 2. solve the BDF-q system at the grid height h, starting from u^p with h = h^p, then update
    the layer height to the fixed point of h = H(u_{n+1}(h)) = h_min phi_max / <phi(u_{n+1})>,
-   each iterate re-solving from the last one, until |H - h| <= ``numerics.h_rtol`` h, so the
+   each iterate re-solving from the last one (on the last factorisation, see
+   :meth:`feseg.models.base.ModelBase.solve`), until |H - h| <= ``numerics.h_rtol`` h, so the
    stored (u_{n+1}, h_{n+1}) are consistent (h is then second-order in time like u);
 3. accept or reject:
    * SNES did not converge, or the height iteration did not  -> reject, dt /= 4;
@@ -47,7 +48,7 @@ class SteppedModel(Protocol):
 
     def set_height(self, h: float) -> None: ...
     def implied_height(self, state: np.ndarray) -> float: ...
-    def solve(self) -> tuple[int, int, int]: ...
+    def solve(self, reuse_jacobian: bool = False) -> tuple[int, int, int]: ...
     def bounds(self, state: np.ndarray) -> tuple[float, float] | None: ...
     def error_norm(self, e: np.ndarray, new: np.ndarray) -> float: ...
     def is_finite(self, state: np.ndarray) -> bool: ...
@@ -191,7 +192,7 @@ class Stepper:
         its = lits = 0
         for k in range(1, H_ITER_MAX + 1):
             m.set_height(h)
-            reason, i, li = m.solve()
+            reason, i, li = m.solve(reuse_jacobian=k > 1)
             its, lits = its + i, lits + li
             if reason <= 0 or nu["layer_height"] != "dilatant":
                 return reason, its, lits, k, h
