@@ -83,7 +83,8 @@ def main() -> None:
                     help="the Jacobian's quadrature degree (0: the residual's)")
     ap.add_argument("--contraction", type=float, default=0.0,
                     help="numerics.jacobian_contraction (0: the config's lag)")
-    ap.add_argument("--newton-stop", default="", help="numerics.newton_stop (the config's)")
+    ap.add_argument("--newton-stop", choices=("residual", "step"), default="residual",
+                    help="step: StopOnTimeTolerance (ModelBase.stop_at_time_tolerance)")
     a = ap.parse_args()
     over = {"output.progress_every_s": 0.0, "output.xdmf_every": 1e9,
             "output.checkpoint_every": 1e9, "output.profile_times": [],
@@ -93,11 +94,12 @@ def main() -> None:
                    ("numerics.jacobian_contraction", a.contraction)):
         if v:
             over[key] = v
-    if a.newton_stop:
-        over["numerics.newton_stop"] = a.newton_stop
     cfg = load_config(CONFIGS["binary"], over)
     cls = (model_with_jacobian_quadrature(a.jacobian_quadrature) if a.jacobian_quadrature
            else CrossSectionModel)
+    if a.newton_stop == "step":
+        cls = type(f"{cls.__name__}StoppedAtTimeTolerance", (cls,),
+                   {"stop_at_time_tolerance": True})
     tic = time.perf_counter()
     res = simulate(cfg, None, comm=MPI.COMM_WORLD, progress=False, model_class=cls)
     if MPI.COMM_WORLD.rank == 0:

@@ -92,8 +92,6 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "jacobian_lag_persists": "auto",
         # > 0: rebuild the Jacobian when the chord contracts by less than this (no lag)
         "jacobian_contraction": 0.0,
-        # "residual": snes_atol / snes_rtol; "step": the step against the time tolerance
-        "newton_stop": "residual",
         "linear_solver": "auto",
         "quadrature_degree": 0,
     },
@@ -141,7 +139,6 @@ _CHOICES = {
     "rheology.regularisation": ("none", "barker-gray-2017"),
     "numerics.integrator": ("bdf1", "bdf2"),
     "numerics.layer_height": ("dilatant", "fixed"),
-    "numerics.newton_stop": ("residual", "step"),
     "numerics.stabilisation": ("auto", "none", "supg", "entropy-viscosity",
                                "interface-sharpening"),
     # feseg.fem.linear_solvers takes its SOLVERS from here (params imports no PETSc)
@@ -529,7 +526,6 @@ def _validate_numerics(merged: dict) -> None:
     _num(merged, "numerics.snes_max_it", 1, 1000, integer=True)
     _num(merged, "numerics.jacobian_lag", 1, 100, integer=True)
     _num(merged, "numerics.jacobian_contraction", 0.0, 0.99)
-    _choice(merged, "numerics.newton_stop")
     if not isinstance(merged["numerics"]["jacobian_lag_persists"], bool):
         raise ConfigError("numerics.jacobian_lag_persists", 'must be true, false or "auto"')
     _choice(merged, "numerics.linear_solver")

@@ -1,6 +1,7 @@
 """The two Newton rules of issue 22 (feseg.fem.newton): the Jacobian rebuilt on a slow
 contraction instead of on a count (numerics.jacobian_contraction), and Newton stopped at the
-time step's tolerance instead of a residual reduction (numerics.newton_stop = "step").
+time step's tolerance instead of a residual reduction (ModelBase.stop_at_time_tolerance, an
+experiment and not a config key: docs/work-precision-2d.md section 6).
 
 Each rule is checked on its own decisions (a stand-in SNES feeds it iteration numbers, norms
 and iterates) and on a run: the same solution to a small fraction of the time-step tolerance,
@@ -14,6 +15,8 @@ import pytest
 from helpers import BINARY
 
 from feseg.fem.newton import JacobianOnContraction, StopOnTimeTolerance
+from feseg.models.column import ChuteModel
+from feseg.models.section import CrossSectionModel
 from feseg.params import ConfigError, load_config
 from feseg.run import simulate
 
@@ -92,12 +95,21 @@ def test_stop_on_time_tolerance_stops_at_a_tenth_of_the_step_tolerance():
     assert reason == R.DIVERGED_MAX_IT
 
 
-def _column(prefix: str, **numerics):
+class _StoppedColumn(ChuteModel):
+    stop_at_time_tolerance = True
+
+
+class _StoppedSection(CrossSectionModel):
+    stop_at_time_tolerance = True
+
+
+def _column(prefix: str, model_class=None, **numerics):
     cfg = {"mixture": {**BINARY},
            "numerics": {"cells": 25, "t_end": 600.0, **numerics},
            "output": {"every": 50.0, "progress_every_s": 0.0, "profile_times": [],
                       "checkpoint_every": 1e9}}
-    return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix)
+    return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix,
+                    model_class=model_class)
 
 
 def test_column_with_both_rules_is_the_column():
@@ -107,7 +119,7 @@ def test_column_with_both_rules_is_the_column():
     Jacobians than iterations, and each species' inventory kept to 1e-13. (In 1D the rules do
     not pay: Newton converges quadratically, 353 iterations against 275.)"""
     ref = _column("rules_ref_")
-    new = _column("rules_new_", jacobian_contraction=0.1, newton_stop="step")
+    new = _column("rules_new_", _StoppedColumn, jacobian_contraction=0.1)
     assert new.stats.steps == ref.stats.steps
     assert new.model.jacobian_policy.builds < new.stats.newton_its
     for a, b in zip(ref.rows, new.rows, strict=True):
@@ -117,7 +129,7 @@ def test_column_with_both_rules_is_the_column():
     np.testing.assert_allclose(m, m[0], rtol=0, atol=1e-13)
 
 
-def _section(prefix: str, **numerics):
+def _section(prefix: str, model_class=None, **numerics):
     """The light-near-base cross-section on 8 x 10 cells to t = 60, seeded by its mode 1,
     with the demo's Newton (lag 10 persisting, snes_rtol 1e-6) unless ``numerics`` says."""
     cfg = {"mixture": {**BINARY, "initial": "light-near-base", "interface_width": 3.0,
@@ -128,7 +140,8 @@ def _section(prefix: str, **numerics):
                         "snes_rtol": 1e-6, **numerics},
            "output": {"every": 10.0, "progress_every_s": 0.0, "profile_times": [],
                       "xdmf_every": 1e9, "checkpoint_every": 1e9}}
-    return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix)
+    return simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False, prefix=prefix,
+                    model_class=model_class)
 
 
 def test_section_with_both_rules_is_the_section():
@@ -138,7 +151,7 @@ def test_section_with_both_rules_is_the_section():
     iterations (measured 722 -> 435, 59 Jacobians), and every species' inventory kept to
     1e-12."""
     ref = _section("srules_ref_")
-    new = _section("srules_new_", jacobian_contraction=0.3, newton_stop="step")
+    new = _section("srules_new_", _StoppedSection, jacobian_contraction=0.3)
     assert new.stats.steps == ref.stats.steps
     assert new.stats.newton_its < ref.stats.newton_its
     for a, b in zip(ref.rows, new.rows, strict=True):
@@ -150,9 +163,7 @@ def test_section_with_both_rules_is_the_section():
           f"{new.model.jacobian_policy.builds}, steps {ref.stats.steps} -> {new.stats.steps}")
 
 
-def test_the_rules_refuse_bad_values():
-    """Out of range or an unknown word: one error naming the key."""
-    with pytest.raises(ConfigError, match=r"numerics\.jacobian_contraction"):
+def test_the_contraction_key_refuses_bad_values():
+    """Out of range: one error naming the key and its range."""
+    with pytest.raises(ConfigError, match=r"numerics\.jacobian_contraction.*\[0\.0, 0\.99\]"):
         load_config({"mixture": {**BINARY}, "numerics": {"jacobian_contraction": 1.5}})
-    with pytest.raises(ConfigError, match=r"numerics\.newton_stop"):
-        load_config({"mixture": {**BINARY}, "numerics": {"newton_stop": "update"}})

@@ -64,7 +64,13 @@ class ModelBase:
     #: the Jacobian's rebuild rule (:meth:`install_newton_rules`); None: the lag options
     jacobian_policy = None
 
-    #: the Newton stop at the step's tolerance (:meth:`install_newton_rules`); None: residual
+    #: stop Newton at the time step's tolerance (:class:`feseg.fem.newton.StopOnTimeTolerance`)?
+    #: An experiment, not a config key: it halves the time of a 24 x 20 section, but on the
+    #: demo's mesh it did not pay, and on Q3 16 x 14 it moved y_com(1000) by 0.11 d
+    #: (docs/work-precision-2d.md section 6). ``benchmarks.solver_levers --newton-stop step``
+    stop_at_time_tolerance = False
+
+    #: the installed :class:`feseg.fem.newton.StopOnTimeTolerance` (None: the residual test)
     newton_stop = None
 
     @contextlib.contextmanager
@@ -139,15 +145,16 @@ class ModelBase:
 
         * ``numerics.jacobian_contraction`` > 0: :attr:`jacobian_policy`, a
           :class:`feseg.fem.newton.JacobianOnContraction` (else None: the lag options rule);
-        * ``numerics.newton_stop = "step"``: :attr:`newton_stop`, the convergence test
-          :class:`feseg.fem.newton.StopOnTimeTolerance` in the norm :meth:`iterate_error`."""
+        * :attr:`stop_at_time_tolerance` (a class attribute, an experiment): :attr:`newton_stop`,
+          the convergence test :class:`feseg.fem.newton.StopOnTimeTolerance` in the norm
+          :meth:`iterate_error`."""
         nu = self.cfg.sections["numerics"]
         self.jacobian_policy = None
         if nu["jacobian_contraction"] > 0:
             self.jacobian_policy = JacobianOnContraction(nu["jacobian_contraction"])
             self.jacobian_policy.install(self.snes)
         self.newton_stop = None
-        if nu["newton_stop"] == "step":
+        if self.stop_at_time_tolerance:
             self.newton_stop = StopOnTimeTolerance(self.iterate_error, lambda: self.w.x.array,
                                                    nu)
             self.newton_stop.install(self.snes)

@@ -31,8 +31,7 @@ from feseg.stepping.stepper import History, State
 #: time, the outputs, and how the Newton systems are solved (the linear solver and the Jacobian
 #: reuse change the solution only to the solver tolerances)
 RESUMABLE = ("numerics.t_end", "output.", "numerics.linear_solver", "numerics.jacobian_lag",
-             "numerics.jacobian_lag_persists", "numerics.jacobian_contraction",
-             "numerics.newton_stop")
+             "numerics.jacobian_lag_persists", "numerics.jacobian_contraction")
 
 
 def cell_layout(V: fem.FunctionSpace) -> tuple[np.ndarray, np.ndarray]:
