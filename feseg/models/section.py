@@ -258,18 +258,16 @@ class CrossSectionModel(ModelBase):
         term is off: the velocity answers each kick at once, a jump the steps need not
         follow (they land on the kicks, every ``fluctuations.interval``)."""
         fl = self.fluctuations
-        if fl is not None:
-            e = e.copy()
-            e[fl.f_dofs] = self.controlled_species_error(fl.smoothed_error(e[fl.f_dofs]))
-        err = super().error_norm(e, new)
-        r = self.cfg["numerics.plane_rtol"]
-        if r > 0.0 and fl is None:
-            err = max(err, self.plane_error(e, new) / r)
-        return err
+        if fl is None:
+            return self.iterate_error(e, new)
+        e = e.copy()
+        e[fl.f_dofs] = self.controlled_species_error(fl.smoothed_error(e[fl.f_dofs]))
+        return super().error_norm(e, new)
 
     def iterate_error(self, d: np.ndarray, new: np.ndarray) -> float:
-        """A Newton step in the stepper's scaled norm, the in-plane term included (no
-        fluctuation filter: this is the solve's error, not the noise's)."""
+        """A Newton step (or, without fluctuations, the step's error) in the stepper's scaled
+        norm with the in-plane term of ``numerics.plane_rtol`` (no fluctuation filter: this is
+        the solve's error, not the noise's)."""
         err = ModelBase.error_norm(self, d, new)
         r = self.cfg["numerics.plane_rtol"]
         return max(err, self.plane_error(d, new) / r) if r > 0.0 else err
