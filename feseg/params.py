@@ -37,7 +37,7 @@ REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
     "domain": {"kind": "column", "width": 20.0, "length": 20.0, "sides": "periodic",
-               "wall_friction": 0.3},
+               "wall_friction": 0.3, "surface": "lid"},
     "chute": {"theta_deg": 25.0, "h_min": 24.0},
     "mixture": {
         "initial": "mixed",
@@ -133,6 +133,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 _CHOICES = {
     "domain.kind": ("column", "cross-section", "box"),
     "domain.sides": ("periodic", "free-slip", "no-slip", "friction"),
+    "domain.surface": ("lid", "free"),
     "numerics.mesh": ("builtin", "gmsh"),
     "mixture.initial_velocity": ("rest", "bagnold"),
     "rheology.anisotropy": ("variable", "constant", "off"),
@@ -278,6 +279,7 @@ def validate(raw: dict) -> Config:
     _validate_output(merged)
     _validate_handoff(merged)
     _validate_fluctuations(merged)
+    _validate_surface(merged)
     cfg = Config(merged)
     _check_steady_flow_exists(cfg)
     return cfg
@@ -327,8 +329,30 @@ def _resolve_model_defaults(merged: dict) -> None:
         if merged[sec][k] != "auto":
             continue
         scene = "overturn" if overturns and "overturn" in values else kind
+        if key == "rheology.pressure_min" and merged["domain"]["surface"] == "free":
+            scene = "column"  # no lid tension: the column's floor
         pair = values.get(scene) if scene != "column" else None
         merged[sec][k] = values["column"] if pair is None else pair[0 if n <= 2 else 1]
+
+
+def _validate_surface(merged: dict) -> None:
+    """domain.surface = "free" (:mod:`feseg.physics.free_surface`): a cross-section or a box,
+    Galerkin or SUPG species transport, no fluctuations, no friction walls (their traction
+    is written on the flat lid's mesh)."""
+    if merged["domain"]["surface"] != "free":
+        return
+    key = "domain.surface"
+    if merged["domain"]["kind"] == "column":
+        raise ConfigError(key, '"free" needs domain.kind = "cross-section" or "box" (the '
+                          "column's surface is free already: P = 0 at y = h)")
+    if merged["numerics"]["stabilisation"] not in ("auto", "supg", "none"):
+        raise ConfigError(key, '"free" needs numerics.stabilisation = "auto", "supg" or "none" '
+                          f"(got {merged['numerics']['stabilisation']!r})")
+    if merged["fluctuations"]["enabled"]:
+        raise ConfigError(key, '"free" does not take fluctuations.enabled = true yet')
+    if merged["domain"]["sides"] == "friction":
+        raise ConfigError(key, '"free" needs domain.sides = "periodic", "free-slip" or '
+                          '"no-slip" (not "friction")')
 
 
 def warn_low_pressure_floor(cfg: Config) -> None:
@@ -337,7 +361,7 @@ def warn_low_pressure_floor(cfg: Config) -> None:
     (called by :class:`feseg.physics.mixture.GranularMixture`)."""
     pm = cfg["rheology.pressure_min"]
     if (cfg["domain.kind"] in ("cross-section", "box") and pm < SECTION_PRESSURE_MIN
-            and cfg["mixture.initial"] == "light-near-base"):
+            and cfg["mixture.initial"] == "light-near-base" and cfg["domain.surface"] == "lid"):
         warnings.warn(f"rheology.pressure_min = {pm:g} in a light-near-base cross-section: the "
                       "lid carries tension in the overturn and the Newton solves fail with "
                       f"p_min < {SECTION_PRESSURE_MIN:g} (docs/stability-2d.md, section 4); "
@@ -656,7 +680,7 @@ def _resolve_plane_rtol(merged: dict) -> None:
 def _validate_domain(merged: dict) -> None:
     """domain.*, numerics.cells_z and mixture.perturbation (the cross-section's keys)."""
     dom, nu, mix = merged["domain"], merged["numerics"], merged["mixture"]
-    for key in ("kind", "sides"):
+    for key in ("kind", "sides", "surface"):
         if dom[key] not in _CHOICES[f"domain.{key}"]:
             raise ConfigError(f"domain.{key}", f"must be one of "
                               f"{', '.join(_CHOICES[f'domain.{key}'])} (got {dom[key]!r})")

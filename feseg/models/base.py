@@ -85,6 +85,12 @@ class ModelBase:
         finally:
             self.set_height(h_save)
 
+    @contextlib.contextmanager
+    def true_geometry(self) -> Iterator[None]:
+        """The mesh on the layer's true geometry while the frames are written (a free surface
+        moves its nodes to y = Y + (Y / h) eta); the mesh as it is for the others."""
+        yield
+
     def begin_attempt(self, hist: Any) -> None:
         """Before each step attempt: coefficients lagged on the accepted history; none."""
 

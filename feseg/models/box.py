@@ -108,7 +108,7 @@ class BoxModel(CrossSectionModel):
     # ------------------------------------------------------------------ diagnostics
     def scalar_integrals(self, cl: Closures) -> dict[str, ufl.Form]:
         """The section's integrals plus the bulk density's (for the k_x split)."""
-        return {**super().scalar_integrals(cl), "rho_b": cl.rho_b * self.dx}
+        return {**super().scalar_integrals(cl), "rho_b": cl.rho_b * self.dx_phys}
 
     def _build_species_lines(self) -> None:
         """The downslope line of every species node and the lumped mass of its owned nodes and

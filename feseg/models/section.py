@@ -32,8 +32,9 @@ The layer height h(t) = h_min phi_max / <phi> is applied by rescaling the mesh i
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -59,6 +60,7 @@ from feseg.physics import rheology
 from feseg.physics.closures import Closures
 from feseg.physics.entropy_viscosity import EntropyViscosity
 from feseg.physics.fluctuations import Fluctuations
+from feseg.physics.free_surface import FlatLid, GraphMap
 from feseg.physics.interface_sharpening import InterfaceSharpening
 from feseg.physics.mixture import GranularMixture, Mixture, Tests, mesh_jet
 
@@ -127,6 +129,11 @@ class CrossSectionModel(ModelBase):
                  basix.ufl.element("Lagrange", cell, max(k - 1, 1))]
         if self.N > 1:
             elems.append(basix.ufl.element("Lagrange", cell, k, shape=(self.N - 1,)))
+        #: a free surface: its relief eta in the mixed space (:mod:`feseg.physics.free_surface`)
+        self.free_surface = cfg["domain.surface"] == "free"
+        if self.free_surface:
+            elems.append(basix.ufl.element("Lagrange", cell, k))
+        self.i_eta = len(elems) - 1 if self.free_surface else None
         self.W = fem.functionspace(self.msh, basix.ufl.mixed_element(elems))
         self.w = fem.Function(self.W, name="state")
         self.w_n, self.w_nm1, self.w_tmp = (fem.Function(self.W) for _ in range(3))
@@ -136,6 +143,12 @@ class CrossSectionModel(ModelBase):
         self.idx_u = np.asarray(self.W.sub(0).collapse()[1]).ravel()
         self.idx_p = np.asarray(self.W.sub(1).collapse()[1]).ravel()
         self.idx_f = np.asarray(self.W.sub(2).collapse()[1]).ravel() if self.N > 1 else None
+        self.idx_eta = (np.asarray(self.W.sub(self.i_eta).collapse()[1]).ravel()
+                        if self.free_surface else None)
+        # the mesh's height and those of the two BDF levels (the map of the free surface)
+        self.h_mesh, self.h_levels = (fem.Constant(self.msh, PETSc.ScalarType(self.h)),
+                                      [fem.Constant(self.msh, PETSc.ScalarType(self.h))
+                                       for _ in range(2)])
         self.par, self.mass_c = self.physics.par, self.physics.mass_c
         self.I_window = self.physics.I_window
         self.tan = math.tan(cfg.theta)
@@ -155,6 +168,9 @@ class CrossSectionModel(ModelBase):
         # the closures (mu(I), phi(I), 1/gdot) are not polynomials: 3k + 2 by default
         qdeg = nu["quadrature_degree"] or 3 * k + 2
         self.dx = ufl.Measure("dx", domain=self.msh, metadata={"quadrature_degree": qdeg})
+        self._maps = {}
+        #: the physical measure of the diagnostics (det F dX on a free surface)
+        self.dx_phys = self.surface_map(self.w_tmp).dx
         self.stabilised = cfg["numerics.stabilisation"] in ("auto", "supg")
         self.ev = (EntropyViscosity(self) if cfg["numerics.stabilisation"] ==
                    "entropy-viscosity" else None)
@@ -197,32 +213,56 @@ class CrossSectionModel(ModelBase):
         return initial.interface_displacement(self.cfg, x[self.iz])
 
     # ------------------------------------------------------------------ physics
-    def closures(self, w: fem.Function) -> Closures:
-        """Every derived field of ``w`` (see the module docstring) as UFL expressions."""
+    def surface_map(self, w: fem.Function) -> FlatLid:
+        """The layer's geometry for the state ``w`` (:mod:`feseg.physics.free_surface`): the
+        identity map of the flat lid, or the graph map of w's relief eta (one per state
+        function, cached)."""
+        if w not in self._maps:
+            self._maps[w] = (GraphMap(self.msh, self.iy, self.dx, ufl.split(w)[self.i_eta],
+                                      self.h_mesh)
+                             if self.free_surface else FlatLid(self.msh, self.iy, self.dx))
+        return self._maps[w]
+
+    def closures(self, w: fem.Function, u_mesh: object = None) -> Closures:
+        """Every derived field of ``w`` (see the module docstring) as UFL expressions, with the
+        physical gradients of its geometry (:meth:`surface_map`) and, in the residual, the
+        mesh points' velocity ``u_mesh`` (a free surface)."""
         parts = ufl.split(w)
         fu = [parts[2][i] for i in range(self.N - 1)] if self.N > 1 else []
-        return self.closures_of(parts[0], parts[1], fu)
+        return self.closures_of(parts[0], parts[1], fu, self.surface_map(w).grad, u_mesh)
 
-    def closures_of(self, u: object, p: object, fu: list) -> Closures:
+    def closures_of(self, u: object, p: object, fu: list, grad: Callable = ufl.grad,
+                    u_mesh: object = None) -> Closures:
         """The closures of given fields u (3-vector), p and f_1..f_{N-1} (UFL expressions of
         the state, or of SpatialCoordinate for a manufactured solution)."""
-        return self.physics.closures(mesh_jet(u, p, fu))
+        return self.physics.closures(mesh_jet(u, p, fu, grad=grad, u_mesh=u_mesh))
 
     def _residual(self) -> ufl.Form:
         """Momentum + continuity + species residual of the BDF-q step
         (:meth:`feseg.physics.mixture.Mixture.residual`)."""
-        cl = self.closures(self.w)
-        parts_n, parts_nm1 = ufl.split(self.w_n), ufl.split(self.w_nm1)
+        geo = self.surface_map(self.w)
+        parts, parts_n, parts_nm1 = (ufl.split(s) for s in (self.w, self.w_n, self.w_nm1))
         a0, a1, a2 = self.alpha
+        eta_t = u_mesh = None
+        if self.free_surface:
+            i = self.i_eta
+            eta_t = a0 * parts[i] + a1 * parts_n[i] + a2 * parts_nm1[i]
+            u_mesh = geo.mesh_velocity(eta_t, VELOCITY_AXES)
+        cl = self.closures(self.w, u_mesh)
         w_u, q, *rest = ufl.TestFunctions(self.W)
         w_f = [rest[0][i] for i in range(self.N - 1)] if self.N > 1 else []
-        tests = Tests(w_u, ufl.grad(w_u), q, w_f, [ufl.grad(v) for v in w_f])
+        tests = Tests(w_u, geo.grad(w_u), q, w_f, [geo.grad(v) for v in w_f])
         u_t = a0 * cl.u + a1 * parts_n[0] + a2 * parts_nm1[0]
-        f_t = [a0 * cl.f[i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i]
-               for i in range(self.N - 1)]
+        f_t = self._species_rates(geo, cl, parts_n, parts_nm1)
         h = ufl.CellDiameter(self.msh) / self.k
         rate = 2.0 * a0 if self.stabilised else None
-        F = self.physics.residual(cl, u_t, f_t, tests, self.dx, supg_rate=rate, cell_size=h)
+        F = self.physics.residual(cl, u_t, f_t, tests, geo.dx, supg_rate=rate, cell_size=h,
+                                  div=geo.div)
+        if self.free_surface:
+            psi = rest[-1]
+            F += geo.kinematic_residual(eta_t, cl.u, psi, self.ds_top, VELOCITY_AXES,
+                                        self.MESH_AXES)
+            F += geo.extension(psi, 1.0)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
         grad_f = [ufl.grad(fi) for fi in cl.f[: self.N - 1]]
@@ -231,6 +271,22 @@ class CrossSectionModel(ModelBase):
         if self.sharpening is not None:
             F += self.sharpening.term(cl.f[: self.N - 1], grad_f, tests.grad_w_f, self.dx)
         return F
+
+    def _species_rates(self, geo: FlatLid, cl: Closures, parts_n: tuple,
+                       parts_nm1: tuple) -> list:
+        """BDF f_t of the unknown species at fixed mesh points; on a free surface the
+        conservative ALE rate BDF(J f) / J with each level's J_k
+        (:meth:`feseg.physics.free_surface.GraphMap.volume_factor`), which keeps the inventory
+        int f J dX / (h W) to round-off."""
+        a0, a1, a2 = self.alpha
+        n = self.N - 1
+        if not self.free_surface:
+            return [a0 * cl.f[i] + a1 * parts_n[2][i] + a2 * parts_nm1[2][i] for i in range(n)]
+        i = self.i_eta
+        J1 = geo.volume_factor(parts_n[i], self.h_levels[0])
+        J2 = geo.volume_factor(parts_nm1[i], self.h_levels[1])
+        return [(a0 * geo.J * cl.f[k] + a1 * J1 * parts_n[2][k] + a2 * J2 * parts_nm1[2][k])
+                / geo.J for k in range(n)]
 
     def wall_friction(self, cl: Closures, w_u: object) -> object:
         """Coulomb friction on the side walls (``domain.sides = "friction"``): the tangential
@@ -270,7 +326,14 @@ class CrossSectionModel(ModelBase):
         the solve's error, not the noise's)."""
         err = ModelBase.error_norm(self, d, new)
         r = self.cfg["numerics.plane_rtol"]
-        return max(err, self.plane_error(d, new) / r) if r > 0.0 else err
+        err = max(err, self.plane_error(d, new) / r) if r > 0.0 else err
+        return max(err, self.relief_error(d)) if self.free_surface else err
+
+    def relief_error(self, d: np.ndarray) -> float:
+        """|e_eta|_inf / f_atol over all ranks: the free surface's relief to f_atol grain
+        diameters (a free surface only)."""
+        e = np.abs(d[self.idx_eta]).max(initial=0.0)
+        return self.comm.allreduce(float(e), op=MPI.MAX) / self.cfg["numerics.f_atol"]
 
     def controlled_species_error(self, e_f: np.ndarray) -> np.ndarray:
         """The species error (filtered, on the species space's dofs) that the step control
@@ -293,6 +356,9 @@ class CrossSectionModel(ModelBase):
         (:mod:`feseg.physics.interface_sharpening`); nothing without them."""
         if self.sharpening is not None:
             self.sharpening.update(hist.states[0].x)
+        st = hist.states
+        for c, s in zip(self.h_levels, [st[0], st[1] if len(st) > 1 else st[0]], strict=True):
+            c.value = s.h
         if self.ev is None:
             return
         st = hist.states
@@ -318,7 +384,9 @@ class CrossSectionModel(ModelBase):
             dofs = fem.locate_dofs_topological((sub, Vc), fdim, facets)
             return fem.dirichletbc(fem.Function(Vc), dofs, sub)
 
-        if self.physics.top == "no-slip":
+        if self.free_surface:
+            pass  # the traction-free surface: natural
+        elif self.physics.top == "no-slip":
             bcs.append(fem.dirichletbc(fem.Function(V0), fem.locate_dofs_topological(
                 (Vu, V0), fdim, top), Vu))
         else:
@@ -337,7 +405,9 @@ class CrossSectionModel(ModelBase):
         # auto: MUMPS, which pivots through the saddle point's zero pressure block (PETSc's LU
         # does not); the block preconditioners get their splits [u, f | p, lambda]
         opts = newton_options(nu, self.comm, saddle_point=True)
-        q = ufl.TestFunctions(self.W)[1]
+        # the global multiplier: the lid's mean pressure zero (the gauge), or the free
+        # surface's mean relief zero (the dilatancy law keeps the mean height)
+        q = ufl.TestFunctions(self.W)[self.i_eta if self.free_surface else 1]
         self.problem = PeriodicNonlinearProblem(
             self.F, self.w, self.bcs, self.pm, petsc_options_prefix=self.prefix,
             petsc_options=opts, multiplier=q * self.ds_top)
@@ -350,6 +420,7 @@ class CrossSectionModel(ModelBase):
         """Rescale the mesh to [0, h] in y keeping nodal values (the paper's h update)."""
         self.msh.geometry.x[:, self.iy] = self._x_ref * (h / self.h_ref)
         self.h = h
+        self.h_mesh.value = h
 
     def set_initial_state(self, cfg: Config, profile: initial.Profile | None = None) -> float:
         """u_x at rest, Bagnold or from a CSV (:func:`feseg.models.initial.initial_velocity`)
@@ -406,9 +477,9 @@ class CrossSectionModel(ModelBase):
         """{name: integral} of the diagnostics row (:meth:`scalars_of`) on the closures of
         ``w_tmp``: measures, velocities, the in-plane energy, the species' moments, lid values
         and z-modes. A model on this one adds its own (the box: the mean bulk density)."""
-        dx = self.dx
+        dx = self.dx_phys
         X = ufl.SpatialCoordinate(self.msh)
-        y, z = X[self.iy], X[self.iz]
+        y, z = self.surface_map(self.w_tmp).height(), X[self.iz]
         up2 = cl.u[1] ** 2 + cl.u[2] ** 2
         forms = {k: g * dx for k, g in core_integrands(
             cl, y, self.physics.illposed_indicator(cl), self.cfg.names).items()}
@@ -420,6 +491,11 @@ class CrossSectionModel(ModelBase):
                 arg = 2.0 * math.pi * n * z / self.width
                 forms[f"c{n}_{name}"] = fi * ufl.cos(arg) * dx
                 forms[f"s{n}_{name}"] = fi * ufl.sin(arg) * dx
+        if self.free_surface:  # the relief's mean square and its z-mode 1 on the surface
+            eta = ufl.split(self.w_tmp)[self.i_eta]
+            arg = 2.0 * math.pi * z / self.width
+            forms.update({"eta2": eta**2 * self.ds_top, "eta_c1": eta * ufl.cos(arg) * self.ds_top,
+                          "eta_s1": eta * ufl.sin(arg) * self.ds_top})
         return forms
 
     def _build_profiles(self, cl: Closures) -> None:
@@ -485,7 +561,8 @@ class CrossSectionModel(ModelBase):
         i = core.index("illposed_fraction") + 1
         cols = [*core[:i], "ke_plane", "v_rms_plane", "umax_plane", "f_min", "f_max", *core[i:]]
         cols += [f"amp_{n}_{m}" for n in names for m in (1, 2)]
-        return cols + [f"surface_f_{n}" for n in names]
+        cols += [f"surface_f_{n}" for n in names]
+        return cols + (["relief_rms", "relief_max", "relief_1"] if self.free_surface else [])
 
     def _integrals(self, keys: tuple[str, ...] | None = None) -> dict[str, float]:
         """The scalar integrals (all, or ``keys``) of ``w_tmp``, summed over ranks."""
@@ -522,6 +599,11 @@ class CrossSectionModel(ModelBase):
             float(np.sqrt((up**2).sum(axis=1)).max(initial=0.0)), op=MPI.MAX)
         b = self.bounds(arr)
         out["f_min"], out["f_max"] = b if b is not None else (1.0, 1.0)
+        if self.free_surface:  # the relief eta = y_surface - h: rms, max |eta|, z-mode 1
+            out["relief_rms"] = math.sqrt(max(v["eta2"], 0.0) / self.lid_area)
+            out["relief_max"] = self.comm.allreduce(
+                float(np.abs(arr[self.idx_eta]).max(initial=0.0)), op=MPI.MAX)
+            out["relief_1"] = 2.0 / self.lid_area * math.hypot(v["eta_c1"], v["eta_s1"])
         for name in self.cfg.names:
             out[f"surface_f_{name}"] = v[f"top_{name}"] / self.lid_area
             for n in (1, 2):
@@ -590,6 +672,39 @@ class CrossSectionModel(ModelBase):
             cache[(sub, comp)] = (levels, idx, m, np.asarray(dofs).ravel()[:n])
         return cache[(sub, comp)]
 
+    def relief_at_q1_nodes(self) -> np.ndarray:
+        """The relief eta of ``w_tmp`` at the Q1 nodes (owned and ghost), zero on a flat lid."""
+        if not self.free_surface:
+            return np.zeros(self.V1.dofmap.index_map.size_local
+                            + self.V1.dofmap.index_map.num_ghosts)
+        if not hasattr(self, "_eta_q1"):
+            self._eta_q1 = fem.Function(self.V1)
+            self._eta_expr = fem.Expression(ufl.split(self.w_tmp)[self.i_eta],
+                                            self.V1.element.interpolation_points,
+                                            comm=self.comm)
+            gdm = np.asarray(self.msh.geometry.dofmaps[0])
+            node = np.empty(self.msh.geometry.x.shape[0], dtype=np.int64)
+            node[gdm.ravel()] = np.asarray(self.V1.dofmap.list).ravel()
+            self._q1_of_node = node
+        self._eta_q1.interpolate(self._eta_expr)
+        return self._eta_q1.x.array
+
+    @contextlib.contextmanager
+    def true_geometry(self) -> Iterator[None]:
+        """The mesh nodes at y = Y (1 + eta / h) (a free surface) while the frames are written,
+        then back on the mesh of height h."""
+        if not self.free_surface:
+            yield
+            return
+        eta = self.relief_at_q1_nodes()[self._q1_of_node]
+        x = self.msh.geometry.x
+        saved = x[:, self.iy].copy()
+        x[:, self.iy] = saved * (1.0 + eta / self.h)
+        try:
+            yield
+        finally:
+            x[:, self.iy] = saved
+
     def xdmf_fields(self) -> list[fem.Function]:
         """u (3 components), p, I, phi and f_i on the Q1 nodes, evaluated on ``w_tmp``."""
         for name, fn in self.out_funcs.items():
@@ -610,6 +725,8 @@ class CrossSectionModel(ModelBase):
             self.w_tmp.x.array[:] = state
         n = self.n_owned
         X = self.V1.tabulate_dof_coordinates()[:n]  # the current geometry: y in [0, h]
+        if self.free_surface:  # the true geometry: y (1 + eta / h)
+            X[:, self.iy] *= 1.0 + self.relief_at_q1_nodes()[:n] / self.h
         u = self.out_funcs["u"]
         u.interpolate(self._xdmf_exprs["u"])
         uv = u.x.array.reshape(-1, 3)[:n]

@@ -36,7 +36,8 @@ class Closures:
     L: Any = None  # the 3x3 velocity gradient (derivatives off the mesh are zero)
     D: Any = None
     rho_mix: Any = None
-    u_plane: Any = None  # the velocity's components along the mesh axes (None: it has none)
+    u_plane: Any = None  # the advecting velocity's components along the mesh axes (or None)
+    u_adv: Any = None  # the advecting velocity u - u_mesh (u on a fixed mesh)
     sigma_yy: Any = None
     gdot: Any = None
     P: Any = None

@@ -68,15 +68,17 @@ def convective_acceleration(L: Any, u3: Any) -> Any:
 
 
 def supg_residual(f_t: Any, total_flux: Any, velocity: Any, D: Any, w: Any, rate: Any,
-                  h: Any, dx: Any) -> Any:
+                  h: Any, dx: Any, grad_w: Any = None, div: Any = ufl.div) -> Any:
     """SUPG term int tau (a . grad w) R dx of the species equation (Brooks & Hughes 1982).
 
     R = df/dt + div(u f + J) is the strong residual (zero for the exact solution, so the term is
     consistent), a = u + v_i e_n the velocity of the species (mixture plus segregation), and
     tau = (rate^2 + (2|a|/h)^2 + 9 (4 D / h^2)^2)^(-1/2) with ``rate`` = 2/dt (the BDF weight)
-    and h the element length over the degree.
+    and h the element length over the degree. ``grad_w`` and ``div`` replace ``ufl.grad(w)``
+    and ``ufl.div`` (a mapped mesh's physical derivatives).
     """
-    R = f_t + ufl.div(total_flux)
+    R = f_t + div(total_flux)
     amag = ufl.sqrt(ufl.dot(velocity, velocity) + 1e-30)
     tau = 1.0 / ufl.sqrt(rate**2 + (2.0 * amag / h) ** 2 + 9.0 * (4.0 * D / h**2) ** 2)
-    return tau * ufl.dot(velocity, ufl.grad(w)) * R * dx
+    grad_w = ufl.grad(w) if grad_w is None else grad_w
+    return tau * ufl.dot(velocity, grad_w) * R * dx

@@ -59,6 +59,7 @@ class Jet:
     fu: list
     grad_f: list
     sigma_yy: Any = None
+    u_mesh: Any = None  # the mesh points' velocity (3-vector; None: a fixed mesh)
 
 
 @dataclass
@@ -73,9 +74,12 @@ class Tests:
     grad_w_f: list
 
 
-def mesh_jet(u: Any, p: Any, fu: Sequence[Any], sigma_yy: Any = None) -> Jet:
-    """The jet of fields defined on the mesh (their gradients from ``ufl.grad``)."""
-    return Jet(u, ufl.grad(u), p, list(fu), [ufl.grad(fi) for fi in fu], sigma_yy)
+def mesh_jet(u: Any, p: Any, fu: Sequence[Any], sigma_yy: Any = None, grad: Any = ufl.grad,
+             u_mesh: Any = None) -> Jet:
+    """The jet of fields defined on the mesh (their gradients from ``grad``: ``ufl.grad``, or
+    the physical gradient of a mapped mesh, :meth:`feseg.physics.free_surface.GraphMap.grad`,
+    whose points move at ``u_mesh``)."""
+    return Jet(u, grad(u), p, list(fu), [grad(fi) for fi in fu], sigma_yy, u_mesh)
 
 
 class Mixture:
@@ -111,10 +115,13 @@ class Mixture:
         f = [*jet.fu, 1.0 - sum(jet.fu)] if self.N > 1 else [self.one]
         L = kinematics.velocity_gradient(jet.u, self.mesh_axes, self.velocity_axes,
                                          grad=jet.grad_u)
+        # the velocity that advects, relative to the mesh points (ALE): u - u_mesh
+        u_adv = jet.u if jet.u_mesh is None else jet.u - jet.u_mesh
         cl = Closures(u=jet.u, f=f, p=jet.p, L=L, D=kinematics.strain_rate(L),
                       rho_mix=segregation.mixture_density(f, self.mass_c),
-                      u_plane=(kinematics.in_mesh_plane(jet.u, self.mesh_axes)
-                               if self.in_plane else None), sigma_yy=jet.sigma_yy)
+                      u_plane=(kinematics.in_mesh_plane(u_adv, self.mesh_axes)
+                               if self.in_plane else None), sigma_yy=jet.sigma_yy,
+                      u_adv=u_adv)
         self.constitutive(cl)
         cl.rho_b = cl.phi * cl.rho_mix
         cl.fluxes, cl.speeds = self.transport(cl, jet.grad_f)
@@ -134,7 +141,7 @@ class Mixture:
         raise NotImplementedError
 
     def residual(self, cl: Closures, u_t: Any, f_t: Sequence[Any], tests: Tests, dx: Any,
-                 supg_rate: Any = None, cell_size: Any = None) -> Any:
+                 supg_rate: Any = None, cell_size: Any = None, div: Any = ufl.div) -> Any:
         """The weak form of every model, momentum + (continuity) + species (+ lithostatic):
 
             int rho_b (u_t + L u - g) . w + stress : grad w dx
@@ -142,8 +149,11 @@ class Mixture:
               + sum_i int f_t,i w_i - (u_plane f_i + J_i) . grad w_i dx   (+ SUPG if supg_rate)
               + int (d sigma_yy/dy + rho_b g cos theta) dq/dy dx   (the column's sigma_yy).
 
-        Without in-plane velocity (the column) L u and u_plane vanish and are left out."""
-        acc = u_t + convective_acceleration(cl.L, cl.u) if self.in_plane else u_t
+        Without in-plane velocity (the column) L u and u_plane vanish and are left out. On a
+        moving mesh (:mod:`feseg.physics.free_surface`) u_t and f_t are taken at fixed mesh
+        points, L u is L (u - u_mesh), u_plane the relative velocity, ``dx`` the physical
+        measure and ``div`` the physical divergence (of the SUPG residual)."""
+        acc = u_t + convective_acceleration(cl.L, cl.u_adv) if self.in_plane else u_t
         grad_w = kinematics.velocity_gradient(tests.w_u, self.mesh_axes, self.velocity_axes,
                                               grad=tests.grad_w_u)
         F = momentum_residual(cl.rho_b, acc, self.gravity(), tests.w_u, cl.stress, grad_w, dx)
@@ -156,7 +166,8 @@ class Mixture:
             if supg_rate is not None:
                 total = cl.u_plane * fi + cl.fluxes[i]
                 F += supg_residual(f_t[i], total, cl.species_velocity[i], cl.D_f,
-                                   tests.w_f[i], supg_rate, cell_size, dx)
+                                   tests.w_f[i], supg_rate, cell_size, dx,
+                                   grad_w=tests.grad_w_f[i], div=div)
         if cl.sigma_yy is not None:
             F += lithostatic_residual(cl.sigma_yy, tests.q, cl.rho_b * self.par["cos"],
                                       self.e_n, dx)

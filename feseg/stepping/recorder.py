@@ -142,6 +142,7 @@ class RecordedModel(Protocol):
                  fields: list[str] | None = None) -> dict[str, np.ndarray] | None: ...
     def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None: ...
     def xdmf_fields(self) -> list[Any]: ...
+    def true_geometry(self) -> contextlib.AbstractContextManager: ...
 
 
 class Recorder:
@@ -279,7 +280,7 @@ class Recorder:
         grid = f"mesh_{self.frames}"
         msh.name = grid
         fields = self.model.xdmf_fields()
-        with self._in_paraview_frame(msh.geometry.x, fields):
+        with self.model.true_geometry(), self._in_paraview_frame(msh.geometry.x, fields):
             try:
                 self.xdmf.write_mesh(msh)
             finally:
@@ -316,9 +317,10 @@ class Recorder:
         cell, topology, perms = self._layout
         x = self.model.msh.geometry.x
         frame = self.model.paraview_frame
-        geometry = (x[:, :3 if self.model.msh.geometry.dim == 3 else 2] if frame is None
-                    else x[:, list(frame[0])]).copy()
         fields = []
+        with self.model.true_geometry():
+            geometry = (x[:, :3 if self.model.msh.geometry.dim == 3 else 2] if frame is None
+                        else x[:, list(frame[0])]).copy()
         for fn in self.model.xdmf_fields():
             perm, bs = perms[fn.name]
             v = fn.x.array.reshape(-1, bs)[perm]

@@ -1,0 +1,185 @@
+"""The free surface (``domain.surface = "free"``, :mod:`feseg.physics.free_surface`): the
+z-invariant free-surface section is the column, a surface mode on a Stokes layer relaxes at the
+analytic rate at (better than) second order in the mesh, the species inventory and the mean
+height are kept to round-off through an overturn, the frames are written on the true geometry,
+and 2 ranks give the serial run."""
+
+import functools
+import math
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+from test_cross_section import _case
+
+from feseg.models.section import CrossSectionModel
+from feseg.params import ConfigError, load_config
+from feseg.physics.mixture import NewtonianMixture
+from feseg.reference.surface_waves import deep_layer_rate, relaxation_rate
+from feseg.run import simulate
+
+
+def test_z_invariant_free_section_is_the_column():
+    """The column *is* a free-surface model: over t = 0..25 from rest on 12 cells in y, h,
+    v_avg and y_com of the free-surface section agree with the column to 1e-4 relative
+    (measured 3.6e-6, 1.8e-6, 4.7e-8: closer than the lid's, whose u_y = 0 and pressure gauge
+    differ from the column's P = 0 at y = h), and the surface stays flat (|eta| < 1e-12)."""
+    col = simulate(load_config(_case("column")), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="fs_zinv_col_")
+    cfg = _case()
+    cfg["domain"]["surface"] = "free"
+    sec = simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False,
+                   prefix="fs_zinv_sec_")
+    assert len(sec.rows) == len(col.rows)
+    for a, b in zip(col.rows, sec.rows, strict=True):
+        for key in ("h", "v_avg", "ycom_light", "ycom_heavy"):
+            assert b[key] == pytest.approx(a[key], rel=1e-4, abs=1e-12), (a["t"], key)
+        assert b["relief_max"] < 1e-12
+    m = sec.model
+    assert np.abs(m.w.x.array[m.idx_eta]).max() < 1e-12
+
+
+# a Stokes layer: depth 1, wavelength 2, g = mu = 1e5 (the Reynolds number of the relaxation
+# rho gamma H^2 / mu is 5e-6), relief 1e-3 (linear)
+WAVE = {"depth": 1.0, "wavelength": 2.0, "g": 1.0e5, "mu": 1.0e5, "amplitude": 1.0e-3}
+RHO = 6.0 / math.pi  # the density of grains of unit mass ratio in feseg's units
+
+
+class _RelaxingSurface(CrossSectionModel):
+    """A Newtonian layer at rest, hydrostatic, under the surface eta = A cos(k z)."""
+
+    def set_initial_state(self, cfg, profile=None):
+        h = super().set_initial_state(cfg, profile)
+        arr, k = self.w.x.array, 2 * math.pi / WAVE["wavelength"]
+        arr[self.idx_u] = 0.0
+        for sub, fn in ((self.i_eta, lambda x: WAVE["amplitude"] * np.cos(k * x[self.iz])),
+                        (1, lambda x: RHO * WAVE["g"] * (h - x[self.iy]))):
+            V, dofs = self.W.sub(sub).collapse()
+            f = fem.Function(V)
+            f.interpolate(fn)
+            arr[dofs] = f.x.array
+        self.w.x.scatter_forward()
+        return h
+
+
+def _relaxation(cells: int, gamma: float) -> float:
+    """The decay rate of relief_1 on cells x cells Q2 cells over t = 1/gamma .. 4/gamma (a
+    log-linear fit; dt at most 0.05 / gamma, so the BDF2 error is below the mesh's)."""
+    t_end = 4.0 / gamma
+    cfg = load_config({
+        "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free"},
+        "chute": {"h_min": WAVE["depth"]},
+        "mixture": {"names": ["fluid"], "density_ratios": [1.0], "composition": [1.0]},
+        "numerics": {"cells": cells, "cells_z": cells, "layer_height": "fixed",
+                     "t_end": t_end, "dt": 1e-3 / gamma, "dt_max": 0.05 / gamma,
+                     "v_rtol": 1e-5, "f_atol": 1e-5, "plane_rtol": 0.0},
+        "output": {"every": t_end / 20, "profile_times": [], "xdmf_every": 1e9,
+                   "checkpoint_every": 1e9, "progress_every_s": 0.0}})
+    phys = functools.partial(NewtonianMixture, viscosities=[WAVE["mu"]],
+                             gravity=(0.0, -WAVE["g"], 0.0))
+    res = simulate(cfg, None, comm=MPI.COMM_SELF, progress=False,
+                   model_class=functools.partial(_RelaxingSurface, physics=phys),
+                   prefix=f"fs_wave{cells}_")
+    t = np.array([r["t"] for r in res.rows])
+    a = np.array([r["relief_1"] for r in res.rows])
+    keep = t >= 0.25 * t_end
+    return float(-np.polyfit(t[keep], np.log(a[keep]), 1)[0])
+
+
+def test_a_surface_mode_relaxes_at_the_stokes_rate():
+    """kH = pi: gamma = 0.27549 (:func:`feseg.reference.surface_waves.relaxation_rate`; its
+    deep-layer limit rho g / (2 mu k) is 0.30396). On 4^2 and 8^2 Q2 cells the measured rate is
+    off by -1.74e-2 and -4.2e-4 (16^2: 3.9e-5): faster than second order, the error below
+    1e-3 on 8^2."""
+    k = 2 * math.pi / WAVE["wavelength"]
+    gamma = relaxation_rate(k, WAVE["depth"], RHO, WAVE["g"], WAVE["mu"])
+    assert gamma < deep_layer_rate(k, RHO, WAVE["g"], WAVE["mu"])  # the base slows it
+    err = [abs(_relaxation(n, gamma) / gamma - 1.0) for n in (4, 8)]
+    assert err[1] < 1e-3
+    assert err[0] / err[1] > 4.0  # at least second order
+
+
+def _overturn(comm, prefix: str, t_end: float, **over):
+    cfg = _case(numerics__cells=8, numerics__cells_z=10, numerics__t_end=t_end,
+                output__every=10.0, **over)
+    cfg["domain"]["surface"] = "free"
+    cfg["mixture"]["initial"] = "light-near-base"
+    cfg["mixture"]["interface_width"] = 2.0
+    cfg["mixture"]["perturbation"] = {"amplitude": 0.5, "mode": 1}
+    return simulate(load_config(cfg), None, comm=comm, progress=False, prefix=prefix)
+
+
+def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height():
+    """A light-near-base start (p_min at the column's 1e-3): the surface rises over the
+    light plume (relief_1 > 0.02 d by t = 60), and at the last step the species' inventory
+    int f J dX / (h W) is the initial one to 1e-12 and the mean relief is zero to 1e-12 (the
+    rows between steps are interpolated: the inventory of an interpolated (f, eta) is not
+    exact, 1e-7 there)."""
+    res = _overturn(MPI.COMM_SELF, "fs_ovt_", 60.0)
+    m, last = res.model, res.rows[-1]
+    assert last["t"] == 60.0 and last["steps"] == res.rows[-1]["steps"]
+    assert last["relief_1"] > 0.02 and last["ke_plane"] > res.rows[1]["ke_plane"]
+    assert last["mean_f_light"] == pytest.approx(0.5, rel=1e-12)
+    mean_eta = fem.assemble_scalar(fem.form(ufl.split(m.w)[m.i_eta] * m.ds_top)) / m.width
+    assert abs(mean_eta) < 1e-12
+
+
+def test_the_frames_are_on_the_true_geometry(tmp_path):
+    """The last XDMF frame's surface nodes sit at y = h + eta (ParaView's Y is y)."""
+    import h5py
+
+    cfg = _case(numerics__cells=4, numerics__cells_z=4, numerics__t_end=20.0,
+                output__xdmf_every=20.0)
+    cfg["domain"]["surface"] = "free"
+    cfg["mixture"]["initial"] = "light-near-base"
+    cfg["mixture"]["interface_width"] = 2.0
+    cfg["mixture"]["perturbation"] = {"amplitude": 0.5, "mode": 1}
+    res = simulate(load_config(cfg), tmp_path, comm=MPI.COMM_SELF, progress=False,
+                   prefix="fs_xdmf_")
+    m = res.model
+    with h5py.File(tmp_path / "fields.h5", "r") as fh:
+        last = sorted(fh["Mesh"], key=lambda s: int(s.split("_")[1]))[-1]
+        xy = fh[f"Mesh/{last}/geometry"][:]
+    m.w_tmp.x.array[:] = m.w.x.array
+    eta = m.relief_at_q1_nodes()
+    X = m.V1.tabulate_dof_coordinates()
+    top = np.isclose(X[:, 0], m.h)
+    y_true = m.h + eta[top]
+    written = xy[np.isclose(xy[:, 1], m.h, atol=0.5), :]  # (z, y) rows of the surface nodes
+    assert np.abs(eta[top]).max() > 1e-3
+    order_w, order_t = np.argsort(written[:, 0]), np.argsort(X[top, 1])
+    np.testing.assert_allclose(written[order_w, 0], X[top, 1][order_t], atol=1e-12)
+    np.testing.assert_allclose(written[order_w, 1], y_true[order_t], atol=1e-10)
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="compares 2 ranks with 1")
+def test_two_ranks_give_the_serial_free_surface_run():
+    world = MPI.COMM_WORLD
+    ref = _overturn(MPI.COMM_SELF, "fs_ser_", 30.0).rows if world.rank == 0 else None
+    par = _overturn(world, "fs_par_", 30.0).rows
+    if world.rank == 0:
+        assert len(par) == len(ref)
+        for a, b in zip(ref, par, strict=True):
+            for key in ("h", "v_avg", "ycom_light", "ke_plane", "relief_1", "relief_max"):
+                assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+
+
+@pytest.mark.parametrize("over,message", [
+    ({"domain": {"kind": "column", "surface": "free"}}, "cross-section"),
+    ({"domain": {"kind": "cross-section", "surface": "wavy"}}, "lid, free"),
+    ({"domain": {"kind": "cross-section", "surface": "free", "sides": "friction"}},
+     "friction"),
+    ({"domain": {"kind": "cross-section", "surface": "free"},
+      "numerics": {"stabilisation": "entropy-viscosity"}}, "stabilisation"),
+])
+def test_bad_surface_input_names_the_key(over, message):
+    cfg = _case()
+    for sec, vals in over.items():
+        cfg[sec].update(vals)
+    with pytest.raises(ConfigError) as e:
+        load_config(cfg)
+    assert e.value.key == "domain.surface" and message in str(e.value)
