@@ -105,6 +105,7 @@ class Case:
     t0: float = 0.0  # > 0: start at t0 from the column state plus its LSA eigenmode
     frozen: bool = False  # freeze the base at t0 (a body force -R(w0)), Galerkin transport
     stabilisation: str = "auto"
+    surface: str = "lid"  # domain.surface: the flat lid, or the free surface
 
     @property
     def wavelength(self) -> float:
@@ -114,7 +115,7 @@ class Case:
 
 def _case(lam: int, ny: int, amp: float = 1e-4, dt: float = 2.0, walls: bool = False,
           t_end: float = T_END, t0: float = 0.0, frozen: bool = False,
-          stabilisation: str | None = None) -> Case:
+          stabilisation: str | None = None, surface: str = "lid") -> Case:
     """The case of wavelength ``lam`` on ``ny`` cells in y (square cells of 24/ny d), mode 1
     of a periodic box W = lam, or of a walled half box W = lam / 2 (mirror symmetric)."""
     width = lam / 2 if walls else float(lam)
@@ -125,8 +126,10 @@ def _case(lam: int, ny: int, amp: float = 1e-4, dt: float = 2.0, walls: bool = F
     stab = stabilisation or ("none" if frozen else "auto")
     if stabilisation:
         tag += f"_{stabilisation}"
+    if surface != "lid":
+        tag += f"_{surface}"
     return Case(tag, ny, nz, width, "free-slip" if walls else "periodic", 1, amp, dt, t_end,
-                t0, frozen, stab)
+                t0, frozen, stab, surface)
 
 
 CASES = {c.name: c for c in [
@@ -150,6 +153,9 @@ CASES = {c.name: c for c in [
     _case(20, 48, amp=5e-4, t0=100.0, frozen=True, t_end=T_FROZEN),
     _case(20, 48, amp=5e-5, t0=100.0, frozen=True, t_end=T_FROZEN, dt=1.0),
     _case(20, 96, amp=5e-5, t0=100.0, frozen=True, t_end=T_FROZEN),
+    # the free surface (domain.surface = "free"), frozen base: the relief in the eigenmode
+    *[_case(20, ny, amp=5e-5, t0=100.0, frozen=True, t_end=T_FROZEN, surface="free")
+      for ny in (12, 24, 48)],
 ]}
 
 
@@ -162,7 +168,7 @@ def case_config(c: Case) -> Config:
                                  "shift": 0.0, "seed": 0}, "numerics.t_start": c.t0,
         "output.every": 1.0, "output.profile_times": [], "output.xdmf_every": 1e9,
         "output.checkpoint_every": 1e9, "output.progress_every_s": 30.0,
-        "numerics.stabilisation": c.stabilisation,
+        "numerics.stabilisation": c.stabilisation, "domain.surface": c.surface,
         "numerics.layer_height": "fixed" if c.frozen else "dilatant"})
 
 
@@ -192,7 +198,8 @@ def _one_d(space: object, sub: int | None) -> tuple[np.ndarray, np.ndarray]:
 
 def _column_theory(c: Case) -> tuple[FourierStability, float]:
     """The frozen-time linear theory about the column state w0 at t0 = ``c.t0`` (the demo
-    config's column on ``c.ny`` cells, steps capped at ``c.dt_max``), and h(t0)."""
+    config's column on ``c.ny`` cells, steps capped at ``c.dt_max``; the case's surface), and
+    h(t0)."""
     from feseg.analysis.linear_stability import FourierStability
     from feseg.analysis.stability_scan import (
         column_config,
@@ -207,7 +214,7 @@ def _column_theory(c: Case) -> tuple[FourierStability, float]:
     col.set_height(h0)
     col.w.x.array[:] = x
     stab = FourierStability(column_config(base_cfg, c.t0), col.msh, col.k,
-                            prefix=f"gvt_seed_lsa_{c.ny}_")
+                            prefix=f"gvt_seed_lsa_{c.ny}_{c.surface}_", surface=c.surface)
     set_base_from_column(stab, col)
     return stab, h0
 
@@ -260,6 +267,8 @@ def _set_seeded_state(model: CrossSectionModel, stab: FourierStability, mode: Mo
     barr = model.w_base.x.array if frozen else np.zeros_like(arr)
     parts = [(0, j) for j in range(3)] + [(1, None)] + \
         [(2, j) for j in range(model.N - 1)]
+    if model.free_surface:  # the relief (the same part index in both: the last)
+        parts.append((model.i_eta, None))
     for part, comp in parts:
         V2, i2 = _pick(model.W.sub(part), comp).collapse()
         X = V2.tabulate_dof_coordinates()
@@ -493,6 +502,17 @@ FULL = [
     "l10_n48_a5e-05_dt2_eig100", "l20_n48_a5e-05_dt2_eig100",
 ]
 THEORY = [(12, 2.0), (24, 2.0), (48, 2.0), (96, 2.0), (48, 1.0), (24, 1.0)]
+#: ``--surface``: the frozen-base verification with the free surface, beside the lid's
+FREE = [f"l20_n{ny}_a5e-05_dt2_t200_eig100_frozen{s}" for s in ("", "_free")
+        for ny in (12, 24, 48)]
+FREE_INTRO = """# The growth of one mode against the linear theory: the free surface
+
+`.venv/bin/python -m benchmarks.growth_vs_theory --surface` (the lid's frozen-base cases of
+`growth_vs_theory.md` beside the same with `domain.surface = "free"`, serial). The frozen base
+at t0 = 100, lambda = 20 d, seeded with the rightmost eigenmode of the linear theory with the
+same surface (for the free surface the mode carries a relief eta); the measured rate over
+t = 110-200 against that eigenvalue.
+"""
 
 
 def frozen_sigma(ny: int, lam: float, t0: float) -> tuple[float, float]:
@@ -525,7 +545,8 @@ def compare(names: list[str], out: Path = RUNS) -> list[dict]:
                "steps": meta["steps"], "command": meta["command"]}
         if c.frozen:
             t1, t2 = FROZEN_WINDOW
-            _, wall = frozen_sigma(c.ny, lam, c.t0)
+            wall = (frozen_sigma(c.ny, lam, c.t0)[1] if theory_path(c.ny, 2.0).exists()
+                    else float("nan"))  # (the 1D scan's wall, if it is cached)
             sig = float(meta["sigma_seed"])  # the eigenvalue of the seed's own base state
             row.update(kind="frozen", t1=t1, t2=t2, sigma_theory=sig, sigma_t1=sig,
                        sigma_mid=sig, sigma_t2=sig, wall_1d_s=wall)
@@ -659,17 +680,22 @@ def write_markdown(rows: list[dict], th: list[dict], path: Path, intro: str) -> 
              "## Frozen base in both calculations (t0 = 100)", "",
              "σ theory: the rightmost eigenvalue of the column state at t0 whose mode seeded "
              "the run; measured: ln(A(t2)/A(t1))/(t2 − t1) of `amp_light_1`.", "",
-             *_fmt_rows(rows, "frozen"), "",
-             "## From rest, the base evolving", "",
-             "σ theory: ⟨σ⟩ = (1/(t2 − t1)) ∫ σ(t) dt, σ(t) of the column's own state at t "
-             "(base times every 2, same cells in y, column steps capped at the case's dt_max "
-             "where cached, else 2); σ(t1) / σ(mid) / σ(t2): the frozen-time values.", "",
-             *_fmt_rows(rows, "rest"), "",
-             "## Seeded with the eigenmode at t0 = 100, the base evolving", "",
-             *_fmt_rows(rows, "seeded"), "",
-             "## The 1D theory by mesh", "",
-             "| cells in y | column dt_max | λ (d) | σ(t = 100) | ⟨σ⟩ over t = 150–250 | "
-             "wall (s, 151 base times × 2 λ) |", "|---|---|---|---|---|---|"]
+             *_fmt_rows(rows, "frozen"), ""]
+    if not th:  # the frozen-base page alone (--surface)
+        path.write_text("\n".join([*lines, "Commands: each row's `--run-case NAME`; the page: "
+                                   "`.venv/bin/python -m benchmarks.growth_vs_theory --surface`.",
+                                   ""]))
+        return
+    lines += ["## From rest, the base evolving", "",
+              "σ theory: ⟨σ⟩ = (1/(t2 − t1)) ∫ σ(t) dt, σ(t) of the column's own state at t "
+              "(base times every 2, same cells in y, column steps capped at the case's dt_max "
+              "where cached, else 2); σ(t1) / σ(mid) / σ(t2): the frozen-time values.", "",
+              *_fmt_rows(rows, "rest"), "",
+              "## Seeded with the eigenmode at t0 = 100, the base evolving", "",
+              *_fmt_rows(rows, "seeded"), "",
+              "## The 1D theory by mesh", "",
+              "| cells in y | column dt_max | λ (d) | σ(t = 100) | ⟨σ⟩ over t = 150–250 | "
+              "wall (s, 151 base times × 2 λ) |", "|---|---|---|---|---|---|"]
     for r in th:
         lines.append(f"| {r['ny']} | {r['dt']:g} | {r['lam']:g} | {r['sigma_100']:.7f} | "
                      f"{r['mean_rest']:.7f} | {r['wall_s']:.0f} |")
@@ -705,6 +731,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true",
                     help="the 12-cell cases only (~5 min); prints, writes out/.../quick.csv")
     ap.add_argument("--no-run", action="store_true", help="only analyse the cached runs")
+    ap.add_argument("--surface", action="store_true",
+                    help="the frozen-base cases with the free surface beside the lid's; "
+                         "writes benchmarks/results/growth_vs_theory_free.md")
     ap.add_argument("--run-case", choices=sorted(CASES))
     ap.add_argument("--run-theory", metavar="NY:DT")
     args = ap.parse_args(argv)
@@ -714,6 +743,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.run_theory:
         ny, dt = args.run_theory.split(":")
         run_theory(int(ny), float(dt))
+        return 0
+    if args.surface:
+        if not args.no_run:
+            ensure(FREE, [])
+        rows = compare(FREE)
+        for r in rows:
+            print(f"{r['case']:48s} sigma {r['sigma_theory']:.6g} measured "
+                  f"{r['sigma_measured']:.6g} ({100 * r['rel_diff']:+.2f} %)")
+        write_markdown(rows, [], RESULTS / "growth_vs_theory_free.md", FREE_INTRO)
         return 0
     names = QUICK if args.quick else FULL
     theory = [(12, 2.0)] if args.quick else THEORY

@@ -183,3 +183,53 @@ def test_bad_surface_input_names_the_key(over, message):
     with pytest.raises(ConfigError) as e:
         load_config(cfg)
     assert e.value.key == "domain.surface" and message in str(e.value)
+
+
+def _stokes_layer_eigenvalue(cells: int) -> complex:
+    """The rightmost eigenvalue of the linearised Stokes layer of :data:`WAVE` (a uniform
+    Newtonian fluid at rest: the relaxation of its surface is its only slow mode)."""
+    from dolfinx import mesh
+
+    from feseg.analysis.linear_stability import FourierStability
+
+    cfg = load_config({
+        "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free"},
+        "chute": {"h_min": WAVE["depth"]},
+        "mixture": {"names": ["fluid"], "density_ratios": [1.0], "composition": [1.0]}})
+    msh = mesh.create_interval(MPI.COMM_SELF, cells, [0.0, WAVE["depth"]])
+    phys = functools.partial(NewtonianMixture, viscosities=[WAVE["mu"]],
+                             gravity=(0.0, -WAVE["g"], 0.0))
+    stab = FourierStability(cfg, msh, physics=phys, prefix=f"fs_lsa_wave{cells}_")
+    stab.set_base(lambda x: 0.0 * x[0], lambda x: RHO * WAVE["g"] * (WAVE["depth"] - x[0]))
+    return stab.eigenvalues_dense(WAVE["wavelength"], bound=1e2)[0]
+
+
+def test_the_linear_theory_of_a_free_surface_relaxes_at_the_stokes_rate():
+    """The free-surface option of the linear theory (the graph map on Fourier jets, linearised
+    by UFL) gives sigma = -gamma of :func:`relaxation_rate`: off by 4.95e-4, 3.7e-5, 2.1e-6 on
+    4, 8, 16 Q2 cells (fourth order, the eigenvalue's superconvergence)."""
+    k = 2 * math.pi / WAVE["wavelength"]
+    gamma = relaxation_rate(k, WAVE["depth"], RHO, WAVE["g"], WAVE["mu"])
+    sig = [_stokes_layer_eigenvalue(n) for n in (4, 8, 16)]
+    assert all(abs(s.imag) < 1e-12 for s in sig)
+    err = [abs(-s.real / gamma - 1.0) for s in sig]
+    assert err[2] < 1e-5
+    assert err[0] / err[1] > 8.0 and err[1] / err[2] > 8.0
+
+
+def test_the_free_surface_speeds_up_the_overturn_a_little():
+    """The demo's column state at t = 100 on 24 cells: the free surface is one constraint
+    fewer than the lid, so the rightmost growth rate at lambda = 20 d rises, by +0.53 %
+    (0.019920 against 0.019815; the same on 48 cells, and +0.5 to +0.7 % over t = 100-250; an
+    independent estimate was +0.3 %), and at 40 d by +6.9 %: the longer the wave, the more of
+    it the surface carries."""
+    from feseg.analysis.stability_scan import scan
+
+    cfg = "demos/configs/section_binary_r2_25deg_light_near_base.toml"
+    sig = {}
+    for surface in ("lid", "free"):
+        c = load_config(cfg, {"numerics.cells": 24, "domain.surface": surface})
+        sig[surface] = scan(c, [100.0], [20.0, 40.0], progress=False).sigma[0]
+    rise = sig["free"] / sig["lid"] - 1.0
+    assert 1e-3 < rise[0] < 2e-2, rise
+    assert rise[1] > 3 * rise[0], rise

@@ -64,6 +64,7 @@ from dolfinx import fem, mesh
 
 from feseg.params import Config
 from feseg.physics.closures import set_constants
+from feseg.physics.free_surface import WeightedMeasure
 from feseg.physics.mixture import GranularMixture, Jet, Mixture, Tests
 
 MESH_AXES = ("y", "z")
@@ -109,6 +110,9 @@ class _Phase:
     f: list
     fx: list
     fz: list
+    eta: object = None  # a free surface's relief (extended constantly in y), and its
+    etax: object = None  # x- and z-derivatives
+    etaz: object = None
 
 
 class FourierStability:
@@ -121,10 +125,12 @@ class FourierStability:
 
     def __init__(self, cfg: Config, msh: mesh.Mesh, degree: int = 2,
                  physics: Callable[..., Mixture] = GranularMixture,
-                 prefix: str = "feseg_stability_", oblique: bool = False):
+                 prefix: str = "feseg_stability_", oblique: bool = False,
+                 surface: str | None = None):
         """Spaces (Q_k velocity, Q_{k-1} pressure, Q_k concentrations, each as a cos/sin pair),
         the base-state function and the two bilinear forms, compiled once. ``oblique``: jets
-        with the x axis too, modes e^{i(k_x x + k_z z)} (else k_x = 0 only)."""
+        with the x axis too, modes e^{i(k_x x + k_z z)} (else k_x = 0 only). ``surface``:
+        "lid" or "free" (None: ``domain.surface`` of cfg), the cross-section's surface."""
         if msh.comm.size != 1:
             raise ValueError("the Fourier stability problem is 1D and serial: build it on a "
                              "mesh of MPI.COMM_SELF")
@@ -137,6 +143,10 @@ class FourierStability:
                basix.ufl.element("Lagrange", cell, max(degree - 1, 1))]
         if self.N > 1:
             one.append(basix.ufl.element("Lagrange", cell, degree, shape=(self.N - 1,)))
+        #: a free surface (domain.surface = "free"): the relief eta as one more part
+        self.free_surface = (surface or cfg["domain.surface"]) == "free"
+        if self.free_surface:
+            one.append(basix.ufl.element("Lagrange", cell, degree))
         self.n_parts = len(one)
         self.B = fem.functionspace(msh, basix.ufl.mixed_element(one))
         self.V = fem.functionspace(msh, basix.ufl.mixed_element(one + one))
@@ -168,9 +178,14 @@ class FourierStability:
         fv = [val[2][i] for i in range(nf)] if nf else []
         fz = [k * partner[2][i] for i in range(nf)] if nf else []
         if not self.oblique:
-            return _Phase(val[0], None, k * partner[0], val[1], fv, [None] * nf, fz)
-        fx = [kx * partner[2][i] for i in range(nf)] if nf else []
-        return _Phase(val[0], kx * partner[0], k * partner[0], val[1], fv, fx, fz)
+            ph = _Phase(val[0], None, k * partner[0], val[1], fv, [None] * nf, fz)
+        else:
+            fx = [kx * partner[2][i] for i in range(nf)] if nf else []
+            ph = _Phase(val[0], kx * partner[0], k * partner[0], val[1], fv, fx, fz)
+        if self.free_surface:
+            ph.eta, ph.etaz = val[-1], k * partner[-1]
+            ph.etax = kx * partner[-1] if self.oblique else None
+        return ph
 
     def _forms(self) -> tuple[fem.Form, fem.Form]:
         """a = d/d(dw) and m = d/d(dw_t) of the phase-averaged residual, at dw = dw_t = 0:
@@ -186,20 +201,39 @@ class FourierStability:
         F = 0
         for phase in (0, 1):
             d = self._parts(dparts, phase)
-            jet = Jet(b[0] + d.u,
-                      _grad_vec(b[0] + d.u, zero3 + d.uz, zero3 + d.ux if ox else None),
-                      b[1] + d.p, [fb[i] + d.f[i] for i in range(nf)],
-                      [_grad_scalar(fb[i] + d.f[i], zero + d.fz[i],
-                                    zero + d.fx[i] if ox else None) for i in range(nf)])
             w = self._parts(tests, phase)
-            tj = Tests(w.u, _grad_vec(w.u, w.uz, w.ux), w.p, w.f,
-                       [_grad_scalar(w.f[i], w.fz[i], w.fx[i]) for i in range(nf)])
             r = self._parts(rparts, phase)
+            geo = _SurfaceJets(self, d, r) if self.free_surface else None
+            G = (lambda g: g) if geo is None else geo.physical
+            jet = Jet(b[0] + d.u,
+                      G(_grad_vec(b[0] + d.u, zero3 + d.uz, zero3 + d.ux if ox else None)),
+                      b[1] + d.p, [fb[i] + d.f[i] for i in range(nf)],
+                      [G(_grad_scalar(fb[i] + d.f[i], zero + d.fz[i],
+                                      zero + d.fx[i] if ox else None)) for i in range(nf)],
+                      u_mesh=None if geo is None else geo.u_mesh)
+            tj = Tests(w.u, G(_grad_vec(w.u, w.uz, w.ux)), w.p, w.f,
+                       [G(_grad_scalar(w.f[i], w.fz[i], w.fx[i])) for i in range(nf)])
             cl = self.physics.closures(jet)
-            F += 0.5 * self.physics.residual(cl, r.u, r.f, tj, self.dx)
+            if geo is None:
+                F += 0.5 * self.physics.residual(cl, r.u, r.f, tj, self.dx)
+                continue
+            rates = [r.f[i] + cl.f[i] * geo.J_t / geo.J for i in range(nf)]
+            F += 0.5 * self.physics.residual(cl, r.u, rates, tj, WeightedMeasure(geo.J, self.dx))
+            F += 0.5 * geo.surface_rows(cl.u, w, self._ds_top(), self.dx)
         trial = ufl.TrialFunction(self.V)
         return (fem.form(ufl.derivative(F, delta, trial)),
                 fem.form(ufl.derivative(F, rate, trial)))
+
+    def _ds_top(self) -> ufl.Measure:
+        """The measure of the surface point y = h of the column mesh (one for both phases)."""
+        if getattr(self, "_ds", None) is not None:
+            return self._ds
+        x = self.msh.geometry.x[:, 0]
+        top = mesh.locate_entities_boundary(self.msh, 0, lambda X: np.isclose(X[0], x.max()))
+        tags = mesh.meshtags(self.msh, 0, np.sort(top).astype(np.int32),
+                             np.full(top.size, 2, dtype=np.int32))
+        self._ds = ufl.Measure("ds", domain=self.msh, subdomain_data=tags, subdomain_id=2)
+        return self._ds
 
     def _boundary_conditions(self) -> list[fem.DirichletBC]:
         """No slip at the base; u_y = 0 (free-slip) or u = 0 (no-slip) on the lid; both of
@@ -219,6 +253,8 @@ class FourierStability:
         for part in (0, self.n_parts):
             Vu = self.V.sub(part)
             bcs.append(zero_on(Vu, base))
+            if self.free_surface:
+                continue  # the traction-free surface: natural
             bcs.append(zero_on(Vu, top) if self.physics.top == "no-slip"
                        else zero_on(Vu.sub(1), top))
         return bcs
@@ -409,6 +445,46 @@ def dispersion(stab: FourierStability, wavelengths: Sequence[float], target: flo
     :meth:`FourierStability.rightmost_dense`)."""
     return np.array([stab.growth_rates(lam, target=target, nev=nev, kx=kx)[0].sigma.real
                      for lam in wavelengths])
+
+
+class _SurfaceJets:
+    """The graph map of :mod:`feseg.physics.free_surface` on the jets of one phase: the base has
+    no relief, the perturbation's is d.eta (its z- and x-derivatives from the partner), so
+
+        F = I + e_y grad(Yhat eta),  J = det F = 1 + d_y(Yhat eta),  u_mesh = Yhat eta_t e_y,
+
+    and the linearised problem gets the domain perturbation's terms from UFL's derivative."""
+
+    def __init__(self, stab: FourierStability, d: _Phase, r: _Phase):
+        msh = stab.msh
+        h = float(msh.geometry.x[:, 0].max())
+        self.Yhat = ufl.SpatialCoordinate(msh)[0] / h
+        self.d, self.axes = d, stab.mesh_axes
+        g = {"y": (self.Yhat * d.eta).dx(0), "z": self.Yhat * d.etaz}
+        if stab.oblique:
+            g["x"] = self.Yhat * d.etax
+        grad = ufl.as_vector([g[a] for a in self.axes])
+        e_y = ufl.as_vector([1.0 if a == "y" else 0.0 for a in self.axes])
+        n = len(self.axes)
+        self.F = ufl.Identity(n) + ufl.outer(e_y, grad)
+        self.J, self.Finv = ufl.det(self.F), ufl.inv(self.F)
+        self.J_t = (self.Yhat * r.eta).dx(0)
+        self.eta_t = r.eta
+        self.u_mesh = ufl.as_vector([0.0, self.Yhat * r.eta, 0.0])
+
+    def physical(self, grad: object) -> object:
+        """grad_x = grad_X F^{-1} of a jet gradient (vector or matrix)."""
+        return ufl.dot(grad, self.Finv)
+
+    def surface_rows(self, u: object, w: _Phase, ds_top: ufl.Measure, dx: ufl.Measure
+                     ) -> object:
+        """The kinematic condition eta_t = u_y - u_z d_z eta (- u_x d_x eta) at the surface and
+        eta constant along y below it (:meth:`feseg.physics.free_surface.GraphMap.extension`),
+        tested with the phase's test relief."""
+        d = self.d
+        flux = u[1] - u[2] * d.etaz - (u[0] * d.etax if d.etax is not None else 0.0)
+        return ((self.eta_t - flux) * w.eta * ds_top
+                + d.eta.dx(0) * w.eta.dx(0) * dx)
 
 
 __all__ = ["MESH_AXES", "OBLIQUE_AXES", "FourierStability", "Mode", "dispersion"]

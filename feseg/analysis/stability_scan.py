@@ -51,8 +51,9 @@ class Scan:
 
 
 def column_config(cfg: Config, t_end: float) -> Config:
-    """The column (1D) configuration of ``cfg`` run to ``t_end``, quietly."""
-    over = {"domain.kind": "column", "numerics.t_end": float(t_end),
+    """The column (1D) configuration of ``cfg`` run to ``t_end``, quietly (its surface is
+    free already: ``domain.surface`` back to its default)."""
+    over = {"domain.kind": "column", "domain.surface": "lid", "numerics.t_end": float(t_end),
             "output.progress_every_s": 0.0}
     return load_config(dict(cfg.sections), over)
 
@@ -130,7 +131,8 @@ def scan(cfg: Config, times: Sequence[float], wavelengths: Sequence[float],
         model = run.model
         # on this run's own mesh, at its h(t) (a previous run's mesh has a previous h)
         stab = FourierStability(column_config(cfg, t), model.msh, model.k,
-                                oblique=bool(np.any(kxs != 0.0)))
+                                oblique=bool(np.any(kxs != 0.0)),
+                                surface=cfg["domain.surface"])
         set_base_from_column(stab, model)
         res.heights.append(model.h)
         for m, kxm in enumerate(kxs):
@@ -351,7 +353,7 @@ def sigma_along(cfg: Config, times: Sequence[float], wavelengths: Sequence[float
     lams = np.asarray(wavelengths, dtype=float)
     model, states = column_evolution(cfg, float(times[-1]), dt_max, prefix=prefix)
     stab = FourierStability(column_config(cfg, float(times[-1])), model.msh, model.k,
-                            prefix=prefix + "lsa_")
+                            prefix=prefix + "lsa_", surface=cfg["domain.surface"])
     sig = np.empty((times.size, lams.size))
     sig_i = np.empty_like(sig)
     heights = np.empty(times.size)
