@@ -58,6 +58,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "shear_rate_eps": 1.0e-5,
         # "auto": per model and start (_resolve_model_defaults)
         "pressure_min": "auto",
+        # phi(I) and a(I) held at I = fit_I_max above it (0: off; rheology.held_inertial_number)
+        "fit_I_max": 0.0,
         "regularisation": "none",
     },
     "numerics": {
@@ -84,6 +86,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "sharpening_speed": 1.0,
         # "auto": min(H_RTOL_MAX, H_RTOL_RATIO min(v_rtol, f_atol)) (_resolve_h_rtol)
         "h_rtol": "auto",
+        "surface_diffusion": 0.0,
         "surface_grading": 0.0,
         "snes_atol": 1.0e-10,
         "snes_rtol": 1.0e-9,
@@ -339,6 +342,7 @@ def _validate_surface(merged: dict) -> None:
     """domain.surface = "free" (:mod:`feseg.physics.free_surface`): a cross-section or a box,
     Galerkin or SUPG species transport, no fluctuations, no friction walls (their traction
     is written on the flat lid's mesh)."""
+    _num(merged, "numerics.surface_diffusion", 0.0, 100.0)
     if merged["domain"]["surface"] != "free":
         return
     key = "domain.surface"
@@ -505,6 +509,7 @@ def _validate_physics(merged: dict) -> None:
     _num(merged, "rheology.a_constant", 0.0, 1.0)
     _num(merged, "rheology.shear_rate_eps", 0.0, 1.0, open_lo=True)
     _num(merged, "rheology.pressure_min", 0.0, 1.0, open_lo=True)
+    _num(merged, "rheology.fit_I_max", 0.0, 100.0)
     _choice(merged, "rheology.regularisation")
 
 

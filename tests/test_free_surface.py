@@ -233,3 +233,20 @@ def test_the_free_surface_speeds_up_the_overturn_a_little():
     rise = sig["free"] / sig["lid"] - 1.0
     assert 1e-3 < rise[0] < 2e-2, rise
     assert rise[1] > 3 * rise[0], rise
+
+
+def test_the_fits_are_held_beyond_their_range():
+    """rheology.fit_I_max = I_max holds phi(I), a(I) at about their values at I_max above it
+    (:func:`feseg.physics.rheology.held_inertial_number`, a smooth min; 0: off), so that at a
+    free surface, where P -> 0 and I -> infinity, phi stays positive and a bounded."""
+    from feseg.physics.rheology import held_inertial_number
+
+    I = np.array([0.0, 0.1, 0.5, 1.0, 1.2, 2.0, 10.0, 470.0])
+    np.testing.assert_array_equal(held_inertial_number(I, 0.0), I)
+    held = held_inertial_number(I, 1.2)
+    assert np.all(np.diff(held) > 0) and np.all(held <= np.minimum(I, 1.2) + 1e-15)
+    np.testing.assert_allclose(held[:3], I[:3], atol=2e-3)
+    assert held[-1] == pytest.approx(1.2, abs=1e-5)
+    with pytest.raises(ConfigError) as e:
+        load_config({**_case(), "rheology": {"fit_I_max": -1.0}})
+    assert e.value.key == "rheology.fit_I_max"

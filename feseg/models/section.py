@@ -219,7 +219,7 @@ class CrossSectionModel(ModelBase):
         function, cached)."""
         if w not in self._maps:
             self._maps[w] = (GraphMap(self.msh, self.iy, self.dx, ufl.split(w)[self.i_eta],
-                                      self.h_mesh)
+                                      self.h_mesh, self.k)
                              if self.free_surface else FlatLid(self.msh, self.iy, self.dx))
         return self._maps[w]
 
@@ -259,10 +259,7 @@ class CrossSectionModel(ModelBase):
         F = self.physics.residual(cl, u_t, f_t, tests, geo.dx, supg_rate=rate, cell_size=h,
                                   div=geo.div)
         if self.free_surface:
-            psi = rest[-1]
-            F += geo.kinematic_residual(eta_t, cl.u, psi, self.ds_top, VELOCITY_AXES,
-                                        self.MESH_AXES)
-            F += geo.extension(psi, 1.0)
+            F += self._surface_rows(geo, cl, eta_t, rest[-1], w_f, rate)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
         grad_f = [ufl.grad(fi) for fi in cl.f[: self.N - 1]]
@@ -270,6 +267,32 @@ class CrossSectionModel(ModelBase):
             F += self.ev.term(grad_f, tests.grad_w_f, self.dx)
         if self.sharpening is not None:
             F += self.sharpening.term(cl.f[: self.N - 1], grad_f, tests.grad_w_f, self.dx)
+        return F
+
+    def _surface_rows(self, geo: GraphMap, cl: Closures, eta_t: object, psi: object,
+                      w_f: list, rate: object) -> object:
+        """The free surface's rows and the species' flux through it.
+
+        K(psi) = int_surface (eta_t - u . N) psi dA (+ its SUPG term with the species' rate,
+        + a surface diffusion numerics.surface_diffusion; :meth:`GraphMap.kinematic_residual`)
+        is the kinematic condition, and eta is constant in Y below the surface
+        (:meth:`GraphMap.extension`). The condition holds only in its Q_k test space, so the
+        fluid still crosses the discrete surface, at the rate u . N - eta_t, most where the
+        surface steepens; the zero-flux condition of the species would pile them up there
+        (f > 1 at a surface cusp). Each species therefore gets the flux the discrete surface
+        lets through, -K(f_i w_i): with the test psi = f_i (w_i = 1) it is the condition
+        itself, -lambda int f_i dA with the multiplier lambda of the mean relief (zero to
+        round-off), so the inventory is kept whatever the stabilisation."""
+        kappa = self.cfg["numerics.surface_diffusion"]
+        diff = fem.Constant(self.msh, PETSc.ScalarType(kappa)) if kappa > 0 else None
+
+        def K(test: object) -> object:
+            return geo.kinematic_residual(eta_t, cl.u, test, self.ds_top, VELOCITY_AXES,
+                                          self.MESH_AXES, supg_rate=rate, diffusion=diff)
+
+        F = K(psi) + geo.extension(psi, 1.0)
+        for i in range(self.N - 1):
+            F -= K(cl.f[i] * w_f[i])
         return F
 
     def _species_rates(self, geo: FlatLid, cl: Closures, parts_n: tuple,

@@ -85,9 +85,9 @@ class GraphMap(FlatLid):
     free = True
 
     def __init__(self, msh: mesh.Mesh, iy: int, dx: ufl.Measure, eta: Any,
-                 h_mesh: fem.Constant):
+                 h_mesh: fem.Constant, degree: int = 2):
         super().__init__(msh, iy, dx)
-        self.eta, self.h_mesh = eta, h_mesh
+        self.eta, self.h_mesh, self.degree = eta, h_mesh, degree
         n = msh.topology.dim
         X = ufl.SpatialCoordinate(msh)
         self.Y, self.Yhat = X[iy], X[iy] / h_mesh
@@ -133,9 +133,32 @@ class GraphMap(FlatLid):
         return flux
 
     def kinematic_residual(self, eta_t: Any, u: Any, psi: Any, ds_top: ufl.Measure,
-                           velocity_axes: tuple[str, ...], mesh_axes: tuple[str, ...]) -> Any:
-        """int_surface (eta_t - u . N) psi dA (the projected measure of the graph)."""
-        return (eta_t - self.normal_flux(u, velocity_axes, mesh_axes)) * psi * ds_top
+                           velocity_axes: tuple[str, ...], mesh_axes: tuple[str, ...],
+                           supg_rate: Any = None, diffusion: Any = None) -> Any:
+        """int_surface (eta_t - u . N) psi dA (the projected measure of the graph), plus
+
+        * with ``supg_rate`` (2 / dt): the SUPG term of the surface's advection equation
+          eta_t + u_h . grad_h eta = u_y, int tau (u_h . grad_h psi) R dA with its residual
+          R = eta_t - u . N and tau = (rate^2 + (2 |u_h| / h_s)^2)^(-1/2), h_s the surface
+          cell's diameter over the degree, as for the species (consistent: R = 0 for the exact
+          surface);
+        * with ``diffusion`` kappa_s: a surface diffusion int kappa_s grad_h eta . grad_h psi dA
+          (keeps the mean relief; not consistent: it smooths the relief at the rate kappa_s k^2).
+        """
+        R = eta_t - self.normal_flux(u, velocity_axes, mesh_axes)
+        F = R * psi * ds_top
+        hor = [b for b, a in enumerate(mesh_axes) if a != "y"]
+        if supg_rate is not None:
+            a_h = ufl.as_vector([u[velocity_axes.index(mesh_axes[b])] for b in hor])
+            g_psi = ufl.as_vector([ufl.grad(psi)[b] for b in hor])
+            h_s = ufl.CellDiameter(self.msh) / self.degree
+            amag = ufl.sqrt(ufl.dot(a_h, a_h) + 1e-30)
+            tau = 1.0 / ufl.sqrt(supg_rate**2 + (2.0 * amag / h_s) ** 2)
+            F += tau * ufl.dot(a_h, g_psi) * R * ds_top
+        if diffusion is not None:
+            g_eta, g_psi = ufl.grad(self.eta), ufl.grad(psi)
+            F += diffusion * sum(g_eta[b] * g_psi[b] for b in hor) * ds_top
+        return F
 
     def extension(self, psi: Any, scale: Any) -> Any:
         """int scale d_Y eta d_Y psi dX: eta constant along Y below the surface (the rows of

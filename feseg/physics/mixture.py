@@ -200,7 +200,7 @@ class GranularMixture(Mixture):
         k = self.par
         return rheology.pressure_from_normal_stress(
             cl.sigma_yy, gdot, cl.rho_mix, k["tan"], self.cfg["rheology.anisotropy"],
-            k["a_constant"], k["pressure_min"])
+            k["a_constant"], k["pressure_min"], I_max=self.cfg["rheology.fit_I_max"])
 
     def constitutive(self, cl: Closures) -> None:
         """mu(I) stress with the anisotropic normal stress (see the class docstring)."""
@@ -210,8 +210,10 @@ class GranularMixture(Mixture):
         cl.P = P = rheology.smooth_max(cl.p, k["pressure_min"])
         cl.I = I = rheology.inertial_number(gdot, P, cl.rho_mix)
         cl.mu = friction(I, k, self.cfg)
-        cl.phi = rheology.packing_fraction(I, k["phi_max"], k["beta"])
-        cl.a = a = rheology.anisotropy(I, self.cfg["rheology.anisotropy"], k["a_constant"])
+        # the linear fits phi(I), a(I) within their range (rheology.fit_I_max; 0: as they are)
+        I_fit = rheology.held_inertial_number(I, self.cfg["rheology.fit_I_max"])
+        cl.phi = rheology.packing_fraction(I_fit, k["phi_max"], k["beta"])
+        cl.a = a = rheology.anisotropy(I_fit, self.cfg["rheology.anisotropy"], k["a_constant"])
         cl.tau = 2.0 * cl.mu * P / gdot * cl.D
         if cl.sigma_yy is not None:
             cl.stress = cl.tau

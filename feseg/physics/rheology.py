@@ -47,6 +47,18 @@ def anisotropy(I: Any, kind: str = "variable", a_constant: float = 0.35 / 3.0) -
     raise ValueError(f"rheology.anisotropy must be variable, constant or off (got {kind!r})")
 
 
+def held_inertial_number(I: Any, I_max: float) -> Any:
+    """I held at I_max above it (0: I as it is), smoothly: the smooth min
+    (I + I_max - sqrt((I - I_max)^2 + delta^2)) / 2, delta = 0.05 I_max. The argument of the
+    linear fits phi(I) and a(I) with ``rheology.fit_I_max``: beyond their range (I of order 1)
+    they would give phi < 0 and a large negative a at a free surface, where P -> 0 and
+    I -> infinity."""
+    if I_max <= 0:
+        return I
+    delta = 0.05 * I_max
+    return 0.5 * (I + I_max - _sqrt((I - I_max) ** 2 + delta * delta))
+
+
 def smooth_max(x: Any, floor: float) -> Any:
     """max(x, floor) smoothed: (x + sqrt(x^2 + floor^2)) / 2 (> 0, smooth, ~x for x >> floor)."""
     return 0.5 * (x + _sqrt(x * x + floor * floor))
@@ -54,7 +66,7 @@ def smooth_max(x: Any, floor: float) -> Any:
 
 def pressure_from_normal_stress(
     sigma: Any, shear_rate: Any, rho_mix: Any, tan_theta: float, kind: str, a_constant: float,
-    pressure_min: float, iterations: int = 3,
+    pressure_min: float, iterations: int = 3, I_max: float = 0.0,
 ) -> Any:
     """P = (1 - a(I) tan(theta)) sigma_yy, with I = gdot d sqrt(rho_mix / P) itself.
 
@@ -62,13 +74,15 @@ def pressure_from_normal_stress(
     0.09 tan(theta) I sigma / (2 P) < 0.02 for I < 1, so ``iterations`` fixed-point sweeps from
     P = (1 - a(0) tan(theta)) sigma are exact to ~1e-8 relative, and remain a closed-form
     expression that UFL differentiates for the Newton Jacobian. Constant or zero a: exact at once.
+    ``I_max``: a(I) of :func:`held_inertial_number` (``rheology.fit_I_max``; 0: off).
     """
     P = (1.0 - anisotropy(0.0 * sigma, kind, a_constant) * tan_theta) * sigma
     if kind != "variable":
         return P
     for _ in range(iterations):
         I = inertial_number(shear_rate, smooth_max(P, pressure_min), rho_mix)
-        P = (1.0 - anisotropy(I, kind, a_constant) * tan_theta) * sigma
+        P = (1.0 - anisotropy(held_inertial_number(I, I_max), kind, a_constant)
+             * tan_theta) * sigma
     return P
 
 
