@@ -128,11 +128,14 @@ def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height():
 
 
 def test_the_frames_are_on_the_true_geometry(tmp_path):
-    """The last XDMF frame's surface nodes sit at y = h + eta (ParaView's Y is y)."""
+    """The last XDMF frame's surface nodes sit at y = h + eta (ParaView's Y is y), the
+    snapshot carries eta on the true geometry, and ``feseg plot`` draws surface_relief.png."""
     import h5py
 
+    from feseg.io.plotting import plot_run
+
     cfg = _case(numerics__cells=4, numerics__cells_z=4, numerics__t_end=20.0,
-                output__xdmf_every=20.0)
+                output__xdmf_every=20.0, output__profile_times=[20.0])
     cfg["domain"]["surface"] = "free"
     cfg["mixture"]["initial"] = "light-near-base"
     cfg["mixture"]["interface_width"] = 2.0
@@ -153,6 +156,11 @@ def test_the_frames_are_on_the_true_geometry(tmp_path):
     order_w, order_t = np.argsort(written[:, 0]), np.argsort(X[top, 1])
     np.testing.assert_allclose(written[order_w, 0], X[top, 1][order_t], atol=1e-12)
     np.testing.assert_allclose(written[order_w, 1], y_true[order_t], atol=1e-10)
+    with h5py.File(tmp_path / "profiles.h5", "r") as fh:
+        snap = fh["snapshots/000"]
+        top_s = np.isclose(snap["eta"][:] + m.h, snap["y"][:], atol=1e-10)
+        assert top_s.sum() == top.sum()  # the surface nodes at y = h + eta
+    assert (tmp_path / "surface_relief.png") in plot_run(tmp_path)
 
 
 @pytest.mark.mpi
@@ -250,3 +258,22 @@ def test_the_fits_are_held_beyond_their_range():
     with pytest.raises(ConfigError) as e:
         load_config({**_case(), "rheology": {"fit_I_max": -1.0}})
     assert e.value.key == "rheology.fit_I_max"
+
+
+def test_x_invariant_free_box_is_the_free_cross_section():
+    """The box's free surface eta(x, z) (the same graph map on the 3D mesh, u . N with u_x
+    d_x eta) on a z-mode of the light-near-base start, 2 cells long: it stays x-invariant and
+    reproduces the free-surface cross-section to 1e-8 relative (measured 1.3e-9 in relief_1
+    and 8e-11 in the in-plane energy, 1e-12 and less in the rest). Galerkin, as the lid's
+    test (tests/test_box.py: SUPG's tau sees u_x in the box only)."""
+    from test_box import _overturn as box_overturn
+
+    over = {"numerics__stabilisation": "none", "domain__surface": "free"}
+    sec = box_overturn("cross-section", "fs_bs_sec_", t_end=20.0, **over)
+    box = box_overturn("box", "fs_bs_box_", t_end=20.0, **over)
+    assert len(sec.rows) == len(box.rows) and sec.rows[-1]["relief_1"] > 1e-4
+    for a, b in zip(sec.rows, box.rows, strict=True):
+        for key in ("h", "v_avg", "ycom_light", "amp_light_1", "relief_1", "relief_max"):
+            assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
+        assert b["ke_plane"] / 10.0 == pytest.approx(a["ke_plane"], rel=1e-8, abs=1e-20)
+        assert b["ke_kx_nonzero"] <= 1e-12 * max(b["ke_kx0"], 1e-20)

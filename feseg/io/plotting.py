@@ -166,6 +166,9 @@ def plot_run(outdir: str | Path, dpi: int = DPI) -> list[Path]:
             written += _spacetime_figures(fh, names, outdir, title, dpi)
             if "snapshots" in fh and len(fh["snapshots"]):
                 written += section_snapshots(fh, names, outdir / "snapshots.png", title, dpi)
+                if any("eta" in g for g in fh["snapshots"].values()):
+                    written += surface_relief(fh, cols, outdir / "surface_relief.png", title,
+                                              dpi)
                 if any("xy_x" in g for g in fh["snapshots"].values()):
                     written += box_xy_snapshots(fh, names, outdir / "snapshots_xy.png", title,
                                                 dpi)
@@ -407,6 +410,33 @@ def section_snapshots(fh: Any, names: list[str], path: Path, title: str,
     box = any("xy_x" in g for _, g in snaps)
     return _slice_figure(snaps, names, plane, "$z/d$", path,
                          "y-z slice at x = 0" if box else "cross-section snapshots", title, dpi)
+
+
+def surface_relief(fh: Any, cols: dict[str, np.ndarray], path: Path, title: str,
+                   dpi: int = DPI) -> list[Path]:
+    """The free surface: its relief eta(z) = y_surface - h at each profile time (left; for the
+    box along its y-z slice at x = 0), and the relief's rms, max |eta| and z-mode 1 against t
+    (right, from diagnostics.csv)."""
+    snaps = sorted(((float(g.attrs["t"]), g) for g in fh["snapshots"].values()
+                    if "eta" in g), key=lambda p: p[0])
+    plt = pyplot()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
+    for (t, g), colour in zip(snaps, time_colours(len(snaps)), strict=True):
+        z, eta = g["z"][:], g["eta"][:]
+        zs, first = np.unique(np.round(z, 9), return_index=True)
+        ax.plot(zs, eta[first], color=colour, label=f"t = {t:g}")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel("$z/d$")
+    ax.set_ylabel(r"relief $\eta = y_{surface} - h$ $(d)$")
+    ax.legend(fontsize=7, ncol=2)
+    for key, label in (("relief_max", r"max $|\eta|$"), ("relief_rms", r"rms $\eta$"),
+                       ("relief_1", r"$z$-mode 1 of $\eta$")):
+        if key in cols:
+            bx.semilogy(cols["t"], np.maximum(cols[key], 1e-12), label=label)
+    _time_axes(bx, "relief $(d)$")
+    bx.legend(fontsize=7)
+    _suptitle(fig, "free surface", title)
+    return _save(fig, path, dpi)
 
 
 def box_xy_snapshots(fh: Any, names: list[str], path: Path, title: str,

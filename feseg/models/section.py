@@ -741,15 +741,17 @@ class CrossSectionModel(ModelBase):
 
     def snapshot(self, state: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
         """On each plane of :meth:`snapshot_planes`: its two coordinates, the velocity
-        components along them (u_<axis>) and f_i at the Q1 nodes, the keys behind the plane's
-        prefix, gathered on rank 0 (None elsewhere): the cross-section pictures of the paper's
-        DEM snapshots. Collective."""
+        components along them (u_<axis>), f_i and (a free surface) the relief eta at the Q1
+        nodes, on the true geometry, the keys behind the plane's prefix, gathered on rank 0
+        (None elsewhere): the cross-section pictures of the paper's DEM snapshots.
+        Collective."""
         if state is not None:
             self.w_tmp.x.array[:] = state
         n = self.n_owned
         X = self.V1.tabulate_dof_coordinates()[:n]  # the current geometry: y in [0, h]
-        if self.free_surface:  # the true geometry: y (1 + eta / h)
-            X[:, self.iy] *= 1.0 + self.relief_at_q1_nodes()[:n] / self.h
+        eta = self.relief_at_q1_nodes()[:n].copy() if self.free_surface else None
+        if eta is not None:  # the true geometry: y (1 + eta / h)
+            X[:, self.iy] *= 1.0 + eta / self.h
         u = self.out_funcs["u"]
         u.interpolate(self._xdmf_exprs["u"])
         uv = u.x.array.reshape(-1, 3)[:n]
@@ -766,6 +768,8 @@ class CrossSectionModel(ModelBase):
                 data[f"{prefix}u_{a}"] = uv[keep, VELOCITY_AXES.index(a)]
             for name in self.cfg.names:
                 data[f"{prefix}f_{name}"] = f[name][keep]
+            if eta is not None:  # the free surface's relief (constant along y)
+                data[f"{prefix}eta"] = eta[keep]
         gathered = {k: self.comm.gather(np.ascontiguousarray(v), root=0) for k, v in data.items()}
         if self.comm.rank != 0:
             return None
