@@ -112,13 +112,16 @@ def _overturn(comm, prefix: str, t_end: float, **over):
     return simulate(load_config(cfg), None, comm=comm, progress=False, prefix=prefix)
 
 
-def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height():
+@pytest.mark.parametrize("kappa", [0.0, 0.05])
+def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height(kappa):
     """A light-near-base start (p_min at the column's 1e-3): the surface rises over the
     light plume (relief_1 > 0.02 d by t = 60), and at the last step the species' inventory
-    int f J dX / (h W) is the initial one to 1e-12 and the mean relief is zero to 1e-12 (the
-    rows between steps are interpolated: the inventory of an interpolated (f, eta) is not
-    exact, 1e-7 there)."""
-    res = _overturn(MPI.COMM_SELF, "fs_ovt_", 60.0)
+    int f J dX / (h W) is the initial one to 1e-12 and the mean relief is zero to 1e-12, with
+    and without a surface diffusion (the species' flux through the discrete surface is
+    -K(f_i w_i), whose total is the multiplier's, zero; the rows between steps are
+    interpolated: the inventory of an interpolated (f, eta) is not exact, 1e-7 there)."""
+    res = _overturn(MPI.COMM_SELF, f"fs_ovt{kappa:g}_", 60.0,
+                    numerics__surface_diffusion=kappa)
     m, last = res.model, res.rows[-1]
     assert last["t"] == 60.0 and last["steps"] == res.rows[-1]["steps"]
     assert last["relief_1"] > 0.02 and last["ke_plane"] > res.rows[1]["ke_plane"]

@@ -103,6 +103,11 @@ class CrossSectionModel(ModelBase):
 
     captures_overturning = True
     MESH_AXES = MESH_AXES
+    #: SUPG on the free surface's kinematic condition (with SUPG species transport)? An
+    #: experiment, off: on the demo case at 24 x 20 it tripled the rejected steps in the
+    #: overturn and f left [0, 1] by 1e-2 at t = 414, against t = 499.8 without it
+    #: (docs/model-2d.md, "Free surface")
+    surface_supg = False
     #: the frames in ParaView: X = z, Y = y (the base at the bottom of the default view),
     #: Z = -x (right-handed: the viewer looks downslope), u written as (u_z, u_y, -u_x)
     paraview_frame = ((1, 0), (2, 1, 0), (1.0, 1.0, -1.0))
@@ -288,7 +293,8 @@ class CrossSectionModel(ModelBase):
 
         def K(test: object) -> object:
             return geo.kinematic_residual(eta_t, cl.u, test, self.ds_top, VELOCITY_AXES,
-                                          self.MESH_AXES, supg_rate=rate, diffusion=diff)
+                                          self.MESH_AXES, diffusion=diff,
+                                          supg_rate=rate if self.surface_supg else None)
 
         F = K(psi) + geo.extension(psi, 1.0)
         for i in range(self.N - 1):
