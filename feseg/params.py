@@ -37,7 +37,7 @@ REQUIRED = ("mixture.names", "mixture.density_ratios", "mixture.composition")
 
 DEFAULTS: dict[str, dict[str, Any]] = {
     "domain": {"kind": "column", "width": 20.0, "length": 20.0, "sides": "periodic",
-               "wall_friction": 0.3, "surface": "lid"},
+               "wall_friction": 0.3, "surface": "lid", "surface_tension": 0.0},
     "chute": {"theta_deg": 25.0, "h_min": 24.0},
     "mixture": {
         "initial": "mixed",
@@ -343,7 +343,11 @@ def _validate_surface(merged: dict) -> None:
     Galerkin or SUPG species transport, no fluctuations, no friction walls (their traction
     is written on the flat lid's mesh)."""
     _num(merged, "numerics.surface_diffusion", 0.0, 100.0)
+    _num(merged, "domain.surface_tension", 0.0, 1.0e6)
     if merged["domain"]["surface"] != "free":
+        if merged["domain"]["surface_tension"] > 0:
+            raise ConfigError("domain.surface", 'a domain.surface_tension acts on the surface '
+                              '"free" only (the lid is flat)')
         return
     key = "domain.surface"
     if merged["domain"]["kind"] == "column":

@@ -65,12 +65,14 @@ class _RelaxingSurface(CrossSectionModel):
         return h
 
 
-def _relaxation(cells: int, gamma: float) -> float:
+def _relaxation(cells: int, gamma: float, tension: float = 0.0) -> float:
     """The decay rate of relief_1 on cells x cells Q2 cells over t = 1/gamma .. 4/gamma (a
-    log-linear fit; dt at most 0.05 / gamma, so the BDF2 error is below the mesh's)."""
+    log-linear fit; dt at most 0.05 / gamma, so the BDF2 error is below the mesh's), with a
+    surface tension ``tension``."""
     t_end = 4.0 / gamma
     cfg = load_config({
-        "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free"},
+        "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free",
+                   "surface_tension": tension},
         "chute": {"h_min": WAVE["depth"]},
         "mixture": {"names": ["fluid"], "density_ratios": [1.0], "composition": [1.0]},
         "numerics": {"cells": cells, "cells_z": cells, "layer_height": "fixed",
@@ -100,6 +102,21 @@ def test_a_surface_mode_relaxes_at_the_stokes_rate():
     err = [abs(_relaxation(n, gamma) / gamma - 1.0) for n in (4, 8)]
     assert err[1] < 1e-3
     assert err[0] / err[1] > 4.0  # at least second order
+
+
+def test_a_surface_tension_stiffens_the_relaxation_as_laplace_says():
+    """domain.surface_tension = gamma_s adds the weak Laplace traction int gamma_s div_Gamma w
+    dGamma: a mode's normal-stress balance is then rho g + gamma_s k^2 instead of rho g, so
+    the Stokes rate is :func:`relaxation_rate` with g + gamma_s k^2 / rho. With gamma_s = 5e4
+    (gamma_s k^2 = 2.6 rho g) it rises from 0.2755 to 0.98731, and the run is off by 7.7e-3 and
+    1.2e-3 on 4^2 and 8^2 cells."""
+    k = 2 * math.pi / WAVE["wavelength"]
+    tension = 5.0e4
+    g_eff = WAVE["g"] + tension * k**2 / RHO
+    gamma = relaxation_rate(k, WAVE["depth"], RHO, g_eff, WAVE["mu"])
+    assert gamma > 3.0 * relaxation_rate(k, WAVE["depth"], RHO, WAVE["g"], WAVE["mu"])
+    err = [abs(_relaxation(n, gamma, tension) / gamma - 1.0) for n in (4, 8)]
+    assert err[1] < 2e-3 and err[0] / err[1] > 4.0
 
 
 def _overturn(comm, prefix: str, t_end: float, **over):
@@ -186,6 +203,8 @@ def test_two_ranks_give_the_serial_free_surface_run():
      "friction"),
     ({"domain": {"kind": "cross-section", "surface": "free"},
       "numerics": {"stabilisation": "entropy-viscosity"}}, "stabilisation"),
+    ({"domain": {"kind": "cross-section", "surface": "lid", "surface_tension": 0.3}},
+     "free"),
 ])
 def test_bad_surface_input_names_the_key(over, message):
     cfg = _case()

@@ -104,8 +104,8 @@ class CrossSectionModel(ModelBase):
     captures_overturning = True
     MESH_AXES = MESH_AXES
     #: SUPG on the free surface's kinematic condition (with SUPG species transport)? An
-    #: experiment, off: on the demo case at 24 x 20 it tripled the rejected steps in the
-    #: overturn and f left [0, 1] by 1e-2 at t = 414, against t = 499.8 without it
+    #: experiment, off: on the demo case at 24 x 20 (p_min 0.5) it took 566 steps (256
+    #: rejected) to the bounds stop at t = 508.8, against 168 (42) to t = 499.8 without it
     #: (docs/model-2d.md, "Free surface")
     surface_supg = False
     #: the frames in ParaView: X = z, Y = y (the base at the bottom of the default view),
@@ -265,6 +265,10 @@ class CrossSectionModel(ModelBase):
                                   div=geo.div)
         if self.free_surface:
             F += self._surface_rows(geo, cl, eta_t, rest[-1], w_f, rate)
+            gamma = self.cfg["domain.surface_tension"]
+            if gamma > 0:
+                F += geo.capillary_residual(w_u, fem.Constant(self.msh, PETSc.ScalarType(
+                    gamma)), self.ds_top, VELOCITY_AXES, self.MESH_AXES)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
         grad_f = [ufl.grad(fi) for fi in cl.f[: self.N - 1]]

@@ -160,6 +160,22 @@ class GraphMap(FlatLid):
             F += diffusion * sum(g_eta[b] * g_psi[b] for b in hor) * ds_top
         return F
 
+    def capillary_residual(self, w_u: Any, tension: Any, ds_top: ufl.Measure,
+                           velocity_axes: tuple[str, ...], mesh_axes: tuple[str, ...]) -> Any:
+        """int_Gamma gamma_s div_Gamma w dGamma: a surface tension gamma_s on the surface (the
+        weak Laplace traction -gamma_s kappa n, integrated by parts on the closed periodic
+        surface), div_Gamma w = tr((I - n n) grad_x w) of the test velocity's in-mesh
+        components, n = N / |N|, dGamma = |N| dA."""
+        g = ufl.grad(self.eta)
+        N = ufl.as_vector([1.0 if a == "y" else -g[b] for b, a in enumerate(mesh_axes)])
+        nN = ufl.sqrt(ufl.dot(N, N))
+        n = N / nN
+        G = self.grad(w_u)
+        Gm = ufl.as_matrix([[G[velocity_axes.index(a), j] for j in range(len(mesh_axes))]
+                            for a in mesh_axes])
+        P = ufl.Identity(len(mesh_axes)) - ufl.outer(n, n)
+        return tension * ufl.tr(P * Gm) * nN * ds_top
+
     def extension(self, psi: Any, scale: Any) -> Any:
         """int scale d_Y eta d_Y psi dX: eta constant along Y below the surface (the rows of
         the nodes off the surface; on the structured meshes of feseg this makes eta exactly
