@@ -433,6 +433,8 @@ def surface_relief(fh: Any, cols: dict[str, np.ndarray], path: Path, title: str,
                        ("relief_1", r"$z$-mode 1 of $\eta$")):
         if key in cols:
             bx.semilogy(cols["t"], np.maximum(cols[key], 1e-12), label=label)
+    if "relief_max" in cols and cols["relief_max"].max() > 0:
+        bx.set_ylim(bottom=1e-5 * cols["relief_max"].max())  # not the flat start's round-off
     _time_axes(bx, "relief $(d)$")
     bx.legend(fontsize=7)
     _suptitle(fig, "free surface", title)
