@@ -299,3 +299,28 @@ def test_x_invariant_free_box_is_the_free_cross_section():
             assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
         assert b["ke_plane"] / 10.0 == pytest.approx(a["ke_plane"], rel=1e-8, abs=1e-20)
         assert b["ke_kx_nonzero"] <= 1e-12 * max(b["ke_kx0"], 1e-20)
+
+
+def test_a_resumed_free_surface_run_ends_on_the_uninterrupted_one(tmp_path):
+    """Checkpoint and --resume with the relief in the stored history (and the heights of the
+    BDF levels its volume factors use): stopped two steps before its end and resumed, the run
+    ends on the uninterrupted one's steps and to 1e-9 in h, y_com, the in-plane energy and the
+    relief."""
+    cfg = _case(numerics__cells=6, numerics__cells_z=4, numerics__t_end=20.0,
+                output__checkpoint_every=2.0, output__checkpoint_wall_s=0.0)
+    cfg["domain"]["surface"] = "free"
+    cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
+                          perturbation={"amplitude": 0.5, "mode": 1})
+    full = simulate(load_config(cfg), None, comm=MPI.COMM_SELF, progress=False,
+                    prefix="fsres_")
+    cut = tmp_path / "cut"
+    simulate(load_config(cfg), cut, comm=MPI.COMM_SELF, progress=False,
+             stop_after_steps=full.stats.steps - 2, prefix="fsres_")
+    res = simulate(load_config(cfg), cut, comm=MPI.COMM_SELF, progress=False, resume=True,
+                   prefix="fsres_")
+    assert res.rows[0]["t"] > 0.0
+    a, b = full.rows[-1], res.rows[-1]
+    assert b["t"] == a["t"] == pytest.approx(20.0) and b["steps"] == a["steps"]
+    assert a["relief_1"] > 1e-4
+    for key in ("h", "v_avg", "ycom_light", "ke_plane", "relief_1", "relief_max"):
+        assert b[key] == pytest.approx(a[key], rel=1e-9, abs=1e-30), key

@@ -20,7 +20,10 @@ as an extra normal stress on planes parallel to the base: in x-, z-invariant flo
 stress there is p / (1 - a tan(theta)), which is the 1D closure P = (1 - a tan(theta)) sigma_yy
 exactly), and the segregation flux and diffusivity of :mod:`feseg.physics.segregation`.
 
-Boundaries: no slip at the base; a flat free-slip lid (u_y = 0, zero tangential traction);
+Boundaries: no slip at the base; a flat free-slip lid (u_y = 0, zero tangential traction), or
+(``domain.surface = "free"``) a traction-free surface y = h + eta whose relief eta is one more
+field of the mixed space, the forms written with the graph map of
+:mod:`feseg.physics.free_surface` (ALE);
 periodic sides (:mod:`feseg.fem.periodic`) or side walls: free-slip (u_z = 0), no-slip (u = 0) or
 Coulomb friction (u_z = 0 and a tangential traction mu_w P against the slip). Zero total species
 flux through every boundary (natural). The pressure gauge is one global multiplier: the mean of p
@@ -282,10 +285,11 @@ class CrossSectionModel(ModelBase):
                       w_f: list, rate: object) -> object:
         """The free surface's rows and the species' flux through it.
 
-        K(psi) = int_surface (eta_t - u . N) psi dA (+ its SUPG term with the species' rate,
-        + a surface diffusion numerics.surface_diffusion; :meth:`GraphMap.kinematic_residual`)
-        is the kinematic condition, and eta is constant in Y below the surface
-        (:meth:`GraphMap.extension`). The condition holds only in its Q_k test space, so the
+        K(psi) = int_surface (eta_t - u . N) psi dA (+ a surface diffusion
+        numerics.surface_diffusion; + a SUPG term with :attr:`surface_supg`, an experiment;
+        :meth:`GraphMap.kinematic_residual`) is the kinematic condition, and eta is constant
+        in Y below the surface (:meth:`GraphMap.extension`). The condition holds only in its
+        Q_k test space, so the
         fluid still crosses the discrete surface, at the rate u . N - eta_t, most where the
         surface steepens; the zero-flux condition of the species would pile them up there
         (f > 1 at a surface cusp). Each species therefore gets the flux the discrete surface
@@ -391,10 +395,9 @@ class CrossSectionModel(ModelBase):
             self.sharpening.update(hist.states[0].x)
         st = hist.states
         for c, s in zip(self.h_levels, [st[0], st[1] if len(st) > 1 else st[0]], strict=True):
-            c.value = s.h
+            c.value = s.h  # the BDF levels' heights (a free surface's volume factors)
         if self.ev is None:
             return
-        st = hist.states
         prev = st[1] if len(st) > 1 else None
         self.ev.update(st[0].x, prev.x if prev else None, st[0].t - prev.t if prev else None)
 
