@@ -317,7 +317,8 @@ def _resolve_model_defaults(merged: dict) -> None:
       rheology.pressure_min = 0.5 (binary) or 1.0 (three species or more; with 1e-3 the
       binary fails in the overturn at t ~ 150, docs/stability-2d.md section 4) and
       numerics.bounds_tolerance = 5e-3 (f leaves [0, 1] by ~4e-3 under the lid after the
-      overturn, docs/instability-2d.md section 6); every other scene: 1e-3 and 1e-3;
+      overturn, docs/instability-2d.md section 6); every other scene: 1e-3 and 1e-3; under a
+      free surface (domain.surface = "free", no lid tension) the floor is the column's 1e-3;
     * the box: a chord Newton, numerics.jacobian_lag = 10 (binary) or 3 (three species or more)
       with jacobian_lag_persists = true (with fresh Jacobians a box step costs minutes,
       docs/box-3d.md section 5); the column and the cross-section: 1 and false.

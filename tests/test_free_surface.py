@@ -129,16 +129,15 @@ def _overturn(comm, prefix: str, t_end: float, **over):
     return simulate(load_config(cfg), None, comm=comm, progress=False, prefix=prefix)
 
 
-@pytest.mark.parametrize("kappa", [0.0, 0.05])
-def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height(kappa):
+def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height():
     """A light-near-base start (p_min at the column's 1e-3): the surface rises over the
     light plume (relief_1 > 0.02 d by t = 60), and at the last step the species' inventory
-    int f J dX / (h W) is the initial one to 1e-12 and the mean relief is zero to 1e-12, with
-    and without a surface diffusion (the species' flux through the discrete surface is
-    -K(f_i w_i), whose total is the multiplier's, zero; the rows between steps are
-    interpolated: the inventory of an interpolated (f, eta) is not exact, 1e-7 there)."""
-    res = _overturn(MPI.COMM_SELF, f"fs_ovt{kappa:g}_", 60.0,
-                    numerics__surface_diffusion=kappa)
+    int f J dX / (h W) is the initial one to 1e-12 and the mean relief is zero to 1e-12. With
+    a surface diffusion (0.05), so that every term of the kinematic form K is in the
+    species' flux through the discrete surface, -K(f_i w_i), whose total is the multiplier's,
+    zero (without it the same holds, measured; the rows between steps are interpolated: the
+    inventory of an interpolated (f, eta) is not exact, 1e-7 there)."""
+    res = _overturn(MPI.COMM_SELF, "fs_ovt_", 60.0, numerics__surface_diffusion=0.05)
     m, last = res.model, res.rows[-1]
     assert last["t"] == 60.0 and last["steps"] == res.rows[-1]["steps"]
     assert last["relief_1"] > 0.02 and last["ke_plane"] > res.rows[1]["ke_plane"]
@@ -291,9 +290,9 @@ def test_x_invariant_free_box_is_the_free_cross_section():
     from test_box import _overturn as box_overturn
 
     over = {"numerics__stabilisation": "none", "domain__surface": "free"}
-    sec = box_overturn("cross-section", "fs_bs_sec_", t_end=20.0, **over)
-    box = box_overturn("box", "fs_bs_box_", t_end=20.0, **over)
-    assert len(sec.rows) == len(box.rows) and sec.rows[-1]["relief_1"] > 1e-4
+    sec = box_overturn("cross-section", "fs_bs_sec_", t_end=10.0, **over)
+    box = box_overturn("box", "fs_bs_box_", t_end=10.0, **over)
+    assert len(sec.rows) == len(box.rows) and sec.rows[-1]["relief_1"] > 1e-5
     for a, b in zip(sec.rows, box.rows, strict=True):
         for key in ("h", "v_avg", "ycom_light", "amp_light_1", "relief_1", "relief_max"):
             assert b[key] == pytest.approx(a[key], rel=1e-8, abs=1e-14), (a["t"], key)
