@@ -346,9 +346,11 @@ def _validate_surface(merged: dict) -> None:
     _num(merged, "numerics.surface_diffusion", 0.0, 100.0)
     _num(merged, "domain.surface_tension", 0.0, 1.0e6)
     if merged["domain"]["surface"] != "free":
-        if merged["domain"]["surface_tension"] > 0:
-            raise ConfigError("domain.surface", 'a domain.surface_tension acts on the surface '
-                              '"free" only (the lid is flat)')
+        for k in ("domain.surface_tension", "numerics.surface_diffusion"):
+            sec, name = k.split(".")
+            if merged[sec][name] > 0:
+                raise ConfigError(k, 'acts on domain.surface = "free" only (the lid is '
+                                  "flat): must be 0 here")
         return
     key = "domain.surface"
     if merged["domain"]["kind"] == "column":
@@ -362,6 +364,10 @@ def _validate_surface(merged: dict) -> None:
     if merged["domain"]["sides"] == "friction":
         raise ConfigError(key, '"free" needs domain.sides = "periodic", "free-slip" or '
                           '"no-slip" (not "friction")')
+    if merged["numerics"]["linear_solver"] not in ("auto", "mumps", "superlu_dist", "petsc"):
+        raise ConfigError(key, '"free" needs a direct numerics.linear_solver ("auto", '
+                          '"mumps", "superlu_dist" or "petsc"): the block preconditioners do '
+                          f"not know the relief (got {merged['numerics']['linear_solver']!r})")
 
 
 def warn_low_pressure_floor(cfg: Config) -> None:

@@ -101,7 +101,7 @@ def test_a_surface_mode_relaxes_at_the_stokes_rate():
     assert gamma < deep_layer_rate(k, RHO, WAVE["g"], WAVE["mu"])  # the base slows it
     err = [abs(_relaxation(n, gamma) / gamma - 1.0) for n in (4, 8)]
     assert err[1] < 1e-3
-    assert err[0] / err[1] > 4.0  # at least second order
+    assert err[0] / err[1] > 16.0  # faster than second order (measured 41)
 
 
 def test_a_surface_tension_stiffens_the_relaxation_as_laplace_says():
@@ -116,6 +116,8 @@ def test_a_surface_tension_stiffens_the_relaxation_as_laplace_says():
     gamma = relaxation_rate(k, WAVE["depth"], RHO, g_eff, WAVE["mu"])
     assert gamma > 3.0 * relaxation_rate(k, WAVE["depth"], RHO, WAVE["g"], WAVE["mu"])
     err = [abs(_relaxation(n, gamma, tension) / gamma - 1.0) for n in (4, 8)]
+    # (the faster relaxation has fewer steps per e-folding under the same dt_max rule, and
+    # the 8^2 error, 1.2e-3, is the test without tension's 4.2e-4 plus that time error)
     assert err[1] < 2e-3 and err[0] / err[1] > 4.0
 
 
@@ -139,9 +141,9 @@ def test_an_overturning_free_surface_keeps_the_inventory_and_the_mean_height():
     inventory of an interpolated (f, eta) is not exact, 1e-7 there)."""
     res = _overturn(MPI.COMM_SELF, "fs_ovt_", 60.0, numerics__surface_diffusion=0.05)
     m, last = res.model, res.rows[-1]
-    assert last["t"] == 60.0 and last["steps"] == res.rows[-1]["steps"]
+    assert last["t"] == 60.0
     assert last["relief_1"] > 0.02 and last["ke_plane"] > res.rows[1]["ke_plane"]
-    assert last["mean_f_light"] == pytest.approx(0.5, rel=1e-12)
+    assert last["mean_f_light"] == pytest.approx(res.rows[0]["mean_f_light"], rel=1e-12)
     mean_eta = fem.assemble_scalar(fem.form(ufl.split(m.w)[m.i_eta] * m.ds_top)) / m.width
     assert abs(mean_eta) < 1e-12
 
@@ -202,10 +204,11 @@ def test_two_ranks_give_the_serial_free_surface_run():
      "friction"),
     ({"domain": {"kind": "cross-section", "surface": "free"},
       "numerics": {"stabilisation": "entropy-viscosity"}}, "stabilisation"),
-    ({"domain": {"kind": "cross-section", "surface": "lid", "surface_tension": 0.3}},
-     "free"),
+    ({"domain": {"kind": "cross-section", "surface": "free"},
+      "numerics": {"linear_solver": "schur-lu"}}, "direct"),
 ])
 def test_bad_surface_input_names_the_key(over, message):
+    """A free surface refuses what it does not take, naming domain.surface and why."""
     cfg = _case()
     for sec, vals in over.items():
         cfg[sec].update(vals)
@@ -214,21 +217,34 @@ def test_bad_surface_input_names_the_key(over, message):
     assert e.value.key == "domain.surface" and message in str(e.value)
 
 
-def _stokes_layer_eigenvalue(cells: int) -> complex:
+@pytest.mark.parametrize("key", ["domain.surface_tension", "numerics.surface_diffusion"])
+def test_surface_keys_on_the_lid_name_themselves(key):
+    """A surface tension or diffusion on the flat lid is an error naming its own key."""
+    cfg = _case()
+    sec, name = key.split(".")
+    cfg[sec][name] = 0.3
+    with pytest.raises(ConfigError) as e:
+        load_config(cfg)
+    assert e.value.key == key and "free" in str(e.value)
+
+
+def _stokes_layer_eigenvalue(cells: int, tension: float = 0.0) -> complex:
     """The rightmost eigenvalue of the linearised Stokes layer of :data:`WAVE` (a uniform
-    Newtonian fluid at rest: the relaxation of its surface is its only slow mode)."""
+    Newtonian fluid at rest: the relaxation of its surface is its only slow mode), with a
+    surface tension ``tension``."""
     from dolfinx import mesh
 
     from feseg.analysis.linear_stability import FourierStability
 
     cfg = load_config({
-        "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free"},
+        "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free",
+                   "surface_tension": tension},
         "chute": {"h_min": WAVE["depth"]},
         "mixture": {"names": ["fluid"], "density_ratios": [1.0], "composition": [1.0]}})
     msh = mesh.create_interval(MPI.COMM_SELF, cells, [0.0, WAVE["depth"]])
     phys = functools.partial(NewtonianMixture, viscosities=[WAVE["mu"]],
                              gravity=(0.0, -WAVE["g"], 0.0))
-    stab = FourierStability(cfg, msh, physics=phys, prefix=f"fs_lsa_wave{cells}_")
+    stab = FourierStability(cfg, msh, physics=phys, prefix=f"fs_lsa_wave{cells}_{tension:g}_")
     stab.set_base(lambda x: 0.0 * x[0], lambda x: RHO * WAVE["g"] * (WAVE["depth"] - x[0]))
     return stab.eigenvalues_dense(WAVE["wavelength"], bound=1e2)[0]
 
@@ -236,22 +252,26 @@ def _stokes_layer_eigenvalue(cells: int) -> complex:
 def test_the_linear_theory_of_a_free_surface_relaxes_at_the_stokes_rate():
     """The free-surface option of the linear theory (the graph map on Fourier jets, linearised
     by UFL) gives sigma = -gamma of :func:`relaxation_rate`: off by 4.95e-4, 3.7e-5, 2.1e-6 on
-    4, 8, 16 Q2 cells (fourth order, the eigenvalue's superconvergence)."""
+    4, 8, 16 Q2 cells (about fourth order, the eigenvalue's superconvergence); with the surface
+    tension 5e4 (the rate with g + gamma_s k^2 / rho) by 4.9e-4, 3.6e-5, 1.3e-6."""
     k = 2 * math.pi / WAVE["wavelength"]
     gamma = relaxation_rate(k, WAVE["depth"], RHO, WAVE["g"], WAVE["mu"])
     sig = [_stokes_layer_eigenvalue(n) for n in (4, 8, 16)]
     assert all(abs(s.imag) < 1e-12 for s in sig)
     err = [abs(-s.real / gamma - 1.0) for s in sig]
     assert err[2] < 1e-5
-    assert err[0] / err[1] > 8.0 and err[1] / err[2] > 8.0
+    assert err[0] / err[1] > 12.0 and err[1] / err[2] > 12.0
+    g_eff = WAVE["g"] + 5.0e4 * k**2 / RHO
+    gamma_s = relaxation_rate(k, WAVE["depth"], RHO, g_eff, WAVE["mu"])
+    assert abs(-_stokes_layer_eigenvalue(8, 5.0e4).real / gamma_s - 1.0) < 1e-4
 
 
 def test_the_free_surface_speeds_up_the_overturn_a_little():
     """The demo's column state at t = 100 on 24 cells: the free surface is one constraint
     fewer than the lid, so the rightmost growth rate at lambda = 20 d rises, by +0.53 %
-    (0.019920 against 0.019815; the same on 48 cells, and +0.5 to +0.7 % over t = 100-250; an
-    independent estimate was +0.3 %), and at 40 d by +6.9 %: the longer the wave, the more of
-    it the surface carries."""
+    (0.019920 against 0.019815 with the demo config's settings; +0.5 to +0.7 % over
+    t = 100-250 on 48 cells; an independent estimate was +0.3 %), and at 40 d by +6.9 %: the
+    longer the wave, the more of it the surface carries."""
     from feseg.analysis.stability_scan import scan
 
     cfg = "demos/configs/section_binary_r2_25deg_light_near_base.toml"
@@ -260,7 +280,7 @@ def test_the_free_surface_speeds_up_the_overturn_a_little():
         c = load_config(cfg, {"numerics.cells": 24, "domain.surface": surface})
         sig[surface] = scan(c, [100.0], [20.0, 40.0], progress=False).sigma[0]
     rise = sig["free"] / sig["lid"] - 1.0
-    assert 1e-3 < rise[0] < 2e-2, rise
+    assert 4e-3 < rise[0] < 7e-3, rise
     assert rise[1] > 3 * rise[0], rise
 
 

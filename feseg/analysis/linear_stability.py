@@ -154,6 +154,11 @@ class FourierStability:
         self.k = fem.Constant(msh, PETSc.ScalarType(1.0))  # k_z
         self.kx = fem.Constant(msh, PETSc.ScalarType(0.0))
         self.dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 3 * degree + 2})
+        # a free surface: the mesh's height (Yhat = Y / h; set_base keeps it at the mesh's)
+        # and the surface tension
+        self.h_top = fem.Constant(msh, PETSc.ScalarType(msh.geometry.x[:, 0].max()))
+        self.tension = fem.Constant(msh, PETSc.ScalarType(
+            cfg["domain.surface_tension"] if self.free_surface else 0.0))
         self._a, self._m = self._forms()
         self.bcs = self._boundary_conditions()
         self._pairs: tuple[np.ndarray, np.ndarray] | None = None
@@ -220,6 +225,8 @@ class FourierStability:
             rates = [r.f[i] + cl.f[i] * geo.J_t / geo.J for i in range(nf)]
             F += 0.5 * self.physics.residual(cl, r.u, rates, tj, WeightedMeasure(geo.J, self.dx))
             F += 0.5 * geo.surface_rows(cl.u, w, self._ds_top(), self.dx)
+            if self.cfg["domain.surface_tension"] > 0:
+                F += 0.5 * geo.capillary_row(tj.grad_w_u, self.tension, self._ds_top())
         trial = ufl.TrialFunction(self.V)
         return (fem.form(ufl.derivative(F, delta, trial)),
                 fem.form(ufl.derivative(F, rate, trial)))
@@ -265,6 +272,7 @@ class FourierStability:
         """Interpolate the base state: u = (u_x, 0, 0), p, f_1..f_{N-1}. Each argument is a
         Function on this mesh, a callable of x (numpy), or (for p) a UFL expression."""
         arr = self.base.x.array
+        self.h_top.value = self.msh.geometry.x[:, 0].max()  # the mesh at this base's h
 
         def put(sub: int, value: object, comp: int | None = None) -> None:
             space = self.B.sub(sub) if comp is None else self.B.sub(sub).sub(comp)
@@ -456,9 +464,9 @@ class _SurfaceJets:
     and the linearised problem gets the domain perturbation's terms from UFL's derivative."""
 
     def __init__(self, stab: FourierStability, d: _Phase, r: _Phase):
+        """The map of the phase's relief d.eta (rate r.eta) on the column mesh of ``stab``."""
         msh = stab.msh
-        h = float(msh.geometry.x[:, 0].max())
-        self.Yhat = ufl.SpatialCoordinate(msh)[0] / h
+        self.Yhat = ufl.SpatialCoordinate(msh)[0] / stab.h_top
         self.d, self.axes = d, stab.mesh_axes
         g = {"y": (self.Yhat * d.eta).dx(0), "z": self.Yhat * d.etaz}
         if stab.oblique:
@@ -485,6 +493,20 @@ class _SurfaceJets:
         flux = u[1] - u[2] * d.etaz - (u[0] * d.etax if d.etax is not None else 0.0)
         return ((self.eta_t - flux) * w.eta * ds_top
                 + d.eta.dx(0) * w.eta.dx(0) * dx)
+
+    def capillary_row(self, grad_w: object, tension: object, ds_top: ufl.Measure) -> object:
+        """int gamma_s div_Gamma w dGamma of
+        :meth:`feseg.physics.free_surface.GraphMap.capillary_residual` on the jets: N = e_y -
+        grad_h eta, n = N / |N|, div_Gamma w = tr((I - n n) grad_x w) over the mesh axes."""
+        d = self.d
+        g = {"y": 0.0, "z": d.etaz, "x": d.etax}
+        N = ufl.as_vector([1.0 if a == "y" else -g[a] for a in self.axes])
+        nN = ufl.sqrt(ufl.dot(N, N))
+        n = N / nN
+        rows = [("x", "y", "z").index(a) for a in self.axes]
+        Gm = ufl.as_matrix([[grad_w[i, j] for j in range(len(self.axes))] for i in rows])
+        P = ufl.Identity(len(self.axes)) - ufl.outer(n, n)
+        return tension * ufl.tr(P * Gm) * nN * ds_top
 
 
 __all__ = ["MESH_AXES", "OBLIQUE_AXES", "FourierStability", "Mode", "dispersion"]
