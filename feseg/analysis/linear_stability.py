@@ -64,7 +64,7 @@ from dolfinx import fem, mesh
 
 from feseg.params import Config
 from feseg.physics.closures import set_constants
-from feseg.physics.free_surface import WeightedMeasure
+from feseg.physics.free_surface import WeightedMeasure, capillary_density
 from feseg.physics.mixture import GranularMixture, Jet, Mixture, Tests
 
 MESH_AXES = ("y", "z")
@@ -468,6 +468,7 @@ class _SurfaceJets:
         msh = stab.msh
         self.Yhat = ufl.SpatialCoordinate(msh)[0] / stab.h_top
         self.d, self.axes = d, stab.mesh_axes
+        self.velocity_axes = stab.physics.velocity_axes
         g = {"y": (self.Yhat * d.eta).dx(0), "z": self.Yhat * d.etaz}
         if stab.oblique:
             g["x"] = self.Yhat * d.etax
@@ -498,15 +499,9 @@ class _SurfaceJets:
         """int gamma_s div_Gamma w dGamma of
         :meth:`feseg.physics.free_surface.GraphMap.capillary_residual` on the jets: N = e_y -
         grad_h eta, n = N / |N|, div_Gamma w = tr((I - n n) grad_x w) over the mesh axes."""
-        d = self.d
-        g = {"y": 0.0, "z": d.etaz, "x": d.etax}
-        N = ufl.as_vector([1.0 if a == "y" else -g[a] for a in self.axes])
-        nN = ufl.sqrt(ufl.dot(N, N))
-        n = N / nN
-        rows = [("x", "y", "z").index(a) for a in self.axes]
-        Gm = ufl.as_matrix([[grad_w[i, j] for j in range(len(self.axes))] for i in rows])
-        P = ufl.Identity(len(self.axes)) - ufl.outer(n, n)
-        return tension * ufl.tr(P * Gm) * nN * ds_top
+        slopes = {"z": self.d.etaz, "x": self.d.etax}
+        return tension * capillary_density(slopes, grad_w, self.velocity_axes,
+                                           self.axes) * ds_top
 
 
 __all__ = ["MESH_AXES", "OBLIQUE_AXES", "FourierStability", "Mode", "dispersion"]

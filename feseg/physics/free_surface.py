@@ -167,14 +167,9 @@ class GraphMap(FlatLid):
         surface), div_Gamma w = tr((I - n n) grad_x w) of the test velocity's in-mesh
         components, n = N / |N|, dGamma = |N| dA."""
         g = ufl.grad(self.eta)
-        N = ufl.as_vector([1.0 if a == "y" else -g[b] for b, a in enumerate(mesh_axes)])
-        nN = ufl.sqrt(ufl.dot(N, N))
-        n = N / nN
-        G = self.grad(w_u)
-        Gm = ufl.as_matrix([[G[velocity_axes.index(a), j] for j in range(len(mesh_axes))]
-                            for a in mesh_axes])
-        P = ufl.Identity(len(mesh_axes)) - ufl.outer(n, n)
-        return tension * ufl.tr(P * Gm) * nN * ds_top
+        slopes = {a: g[b] for b, a in enumerate(mesh_axes) if a != "y"}
+        return tension * capillary_density(slopes, self.grad(w_u), velocity_axes,
+                                           mesh_axes) * ds_top
 
     def extension(self, psi: Any, scale: Any) -> Any:
         """int scale d_Y eta d_Y psi dX: eta constant along Y below the surface (the rows of
@@ -183,9 +178,26 @@ class GraphMap(FlatLid):
         return scale * ufl.grad(self.eta)[self.iy] * ufl.grad(psi)[self.iy] * self.dx_ref
 
 
+def capillary_density(slopes: dict[str, Any], grad_w: Any, velocity_axes: tuple[str, ...],
+                      mesh_axes: tuple[str, ...]) -> Any:
+    """div_Gamma w |N| of the graph y = h + eta with the slopes {axis: d eta / d axis} along
+    the horizontal mesh axes: N = e_y - grad_h eta, n = N / |N|, div_Gamma w =
+    tr((I - n n) grad_x w) of the in-mesh rows of the physical gradient ``grad_w`` (rows:
+    ``velocity_axes``, columns: ``mesh_axes``), times dGamma / dA = |N|. The mesh form
+    (:meth:`GraphMap.capillary_residual`) and the Fourier-jet one of the linear theory share it."""
+    N = ufl.as_vector([1.0 if a == "y" else -slopes[a] for a in mesh_axes])
+    nN = ufl.sqrt(ufl.dot(N, N))
+    n = N / nN
+    Gm = ufl.as_matrix([[grad_w[velocity_axes.index(a), j] for j in range(len(mesh_axes))]
+                        for a in mesh_axes])
+    P = ufl.Identity(len(mesh_axes)) - ufl.outer(n, n)
+    return ufl.tr(P * Gm) * nN
+
+
 def surface_constant(msh: mesh.Mesh, value: float) -> fem.Constant:
     """A scalar Constant (a height of the map)."""
     return fem.Constant(msh, PETSc.ScalarType(value))
 
 
-__all__ = ["AXES", "FlatLid", "GraphMap", "WeightedMeasure", "surface_constant"]
+__all__ = ["AXES", "FlatLid", "GraphMap", "WeightedMeasure", "capillary_density",
+           "surface_constant"]
