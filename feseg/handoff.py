@@ -129,7 +129,8 @@ def column_config(cfg: Config, csv: Path, vcsv: Path, t_switch: float) -> Config
     """The column continuing the section from the profiles ``csv`` (f) and ``vcsv`` (v_x) at
     ``t_switch`` to the same t_end."""
     over = {"domain.kind": "column", "domain.surface": "lid", "domain.surface_tension": 0.0,
-            "numerics.surface_diffusion": 0.0, "handoff.to_column": False,
+            "numerics.surface_diffusion": 0.0, "numerics.grad_div": 0.0,
+            "handoff.to_column": False,
             "mixture.initial": str(csv),
             "mixture.initial_velocity": str(vcsv), "numerics.t_start": float(t_switch)}
     return load_config(dict(cfg.sections), over)

@@ -58,7 +58,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "shear_rate_eps": 1.0e-5,
         # "auto": per model and start (_resolve_model_defaults)
         "pressure_min": "auto",
-        # phi(I) and a(I) held at I = fit_I_max above it (0: off; rheology.held_inertial_number)
+        # phi(I), a(I) and the segregation drag held at I = fit_I_max above it (0: off;
+        # rheology.held_inertial_number, segregation.held_shear_rate)
         "fit_I_max": 0.0,
         "regularisation": "none",
     },
@@ -87,6 +88,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         # "auto": min(H_RTOL_MAX, H_RTOL_RATIO min(v_rtol, f_atol)) (_resolve_h_rtol)
         "h_rtol": "auto",
         "surface_diffusion": 0.0,
+        # gamma int div(u) div(w) dx in the momentum balance (0: off; physics.forms)
+        "grad_div": 0.0,
         "surface_grading": 0.0,
         "snes_atol": 1.0e-10,
         "snes_rtol": 1.0e-9,
@@ -345,6 +348,10 @@ def _validate_surface(merged: dict) -> None:
     is written on the flat lid's mesh)."""
     _num(merged, "numerics.surface_diffusion", 0.0, 100.0)
     _num(merged, "domain.surface_tension", 0.0, 1.0e6)
+    _num(merged, "numerics.grad_div", 0.0, 1.0e10)
+    if merged["domain"]["kind"] == "column" and merged["numerics"]["grad_div"] > 0:
+        raise ConfigError("numerics.grad_div", "acts on the in-plane flow of a cross-section "
+                          "or a box: must be 0 for the column (no in-plane velocity)")
     if merged["domain"]["surface"] != "free":
         for k in ("domain.surface_tension", "numerics.surface_diffusion"):
             sec, name = k.split(".")

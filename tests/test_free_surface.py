@@ -65,10 +65,11 @@ class _RelaxingSurface(CrossSectionModel):
         return h
 
 
-def _relaxation(cells: int, gamma: float, tension: float = 0.0) -> float:
+def _relaxation(cells: int, gamma: float, tension: float = 0.0, grad_div: float = 0.0,
+                with_model: bool = False):
     """The decay rate of relief_1 on cells x cells Q2 cells over t = 1/gamma .. 4/gamma (a
     log-linear fit; dt at most 0.05 / gamma, so the BDF2 error is below the mesh's), with a
-    surface tension ``tension``."""
+    surface tension ``tension`` and a grad-div coefficient ``grad_div`` (and the model)."""
     t_end = 4.0 / gamma
     cfg = load_config({
         "domain": {"kind": "cross-section", "width": WAVE["wavelength"], "surface": "free",
@@ -77,7 +78,8 @@ def _relaxation(cells: int, gamma: float, tension: float = 0.0) -> float:
         "mixture": {"names": ["fluid"], "density_ratios": [1.0], "composition": [1.0]},
         "numerics": {"cells": cells, "cells_z": cells, "layer_height": "fixed",
                      "t_end": t_end, "dt": 1e-3 / gamma, "dt_max": 0.05 / gamma,
-                     "v_rtol": 1e-5, "f_atol": 1e-5, "plane_rtol": 0.0},
+                     "v_rtol": 1e-5, "f_atol": 1e-5, "plane_rtol": 0.0,
+                     "grad_div": grad_div},
         "output": {"every": t_end / 20, "profile_times": [], "xdmf_every": 1e9,
                    "checkpoint_every": 1e9, "progress_every_s": 0.0}})
     phys = functools.partial(NewtonianMixture, viscosities=[WAVE["mu"]],
@@ -88,7 +90,21 @@ def _relaxation(cells: int, gamma: float, tension: float = 0.0) -> float:
     t = np.array([r["t"] for r in res.rows])
     a = np.array([r["relief_1"] for r in res.rows])
     keep = t >= 0.25 * t_end
-    return float(-np.polyfit(t[keep], np.log(a[keep]), 1)[0])
+    rate = float(-np.polyfit(t[keep], np.log(a[keep]), 1)[0])
+    return (rate, res.model) if with_model else rate
+
+
+def _divergence_ratio(m) -> float:
+    """|div u|_L2 / |grad u|_L2 of the model's state, on the true geometry."""
+    from feseg.models.section import VELOCITY_AXES
+    from feseg.physics.kinematics import velocity_gradient
+
+    geo = m.surface_map(m.w)
+    L = velocity_gradient(ufl.split(m.w)[0], m.MESH_AXES, VELOCITY_AXES,
+                          grad=geo.grad(ufl.split(m.w)[0]))
+    div2, grad2 = (fem.assemble_scalar(fem.form(e * geo.dx))
+                   for e in (ufl.tr(L) ** 2, ufl.inner(L, L)))
+    return math.sqrt(div2 / grad2)
 
 
 def test_a_surface_mode_relaxes_at_the_stokes_rate():
@@ -119,6 +135,28 @@ def test_a_surface_tension_stiffens_the_relaxation_as_laplace_says():
     # (the faster relaxation has fewer steps per e-folding under the same dt_max rule, and
     # the 8^2 error, 1.2e-3, is the test without tension's 4.2e-4 plus that time error)
     assert err[1] < 2e-3 and err[0] / err[1] > 4.0
+
+
+def test_grad_div_is_consistent_and_cuts_the_pointwise_divergence():
+    """numerics.grad_div = gamma adds gamma int div(u) div(w) dx, zero for the exact flow: with
+    gamma = 10 mu the Stokes relaxation rate still converges to the analytic one (off by
+    -2.6e-2 and -8.2e-4 on 4^2 and 8^2 cells, against -1.7e-2 and +3.8e-4 without), while the
+    Taylor-Hood velocity's pointwise divergence (zero only against the Q1 pressures) drops:
+    |div u| / |grad u| on 8^2 from 1.77e-2 to 1.29e-2 (4^2: 0.29 to 0.098). At gamma = 100 mu
+    the 8^2 rate is off by -7.8e-3: the term is for a skin whose viscosity is far below gamma
+    (docs/model-2d.md, *Free surface*)."""
+    k = 2 * math.pi / WAVE["wavelength"]
+    gamma = relaxation_rate(k, WAVE["depth"], RHO, WAVE["g"], WAVE["mu"])
+    gd = 10.0 * WAVE["mu"]
+    err4 = abs(_relaxation(4, gamma, grad_div=gd) / gamma - 1.0)
+    rate8, m8 = _relaxation(8, gamma, grad_div=gd, with_model=True)
+    err8 = abs(rate8 / gamma - 1.0)
+    assert err8 < 1e-3 and err4 / err8 > 16.0  # consistent: faster than second order
+    _, m0 = _relaxation(8, gamma, with_model=True)
+    assert _divergence_ratio(m8) < 0.8 * _divergence_ratio(m0)
+    with pytest.raises(ConfigError) as e:
+        load_config({**_case(), "domain": {"kind": "column"}, "numerics": {"grad_div": 1.0}})
+    assert e.value.key == "numerics.grad_div"
 
 
 def _overturn(comm, prefix: str, t_end: float, **over):
@@ -285,17 +323,27 @@ def test_the_free_surface_speeds_up_the_overturn_a_little():
 
 
 def test_the_fits_are_held_beyond_their_range():
-    """rheology.fit_I_max = I_max holds phi(I), a(I) at about their values at I_max above it
-    (:func:`feseg.physics.rheology.held_inertial_number`, a smooth min; 0: off), so that at a
-    free surface, where P -> 0 and I -> infinity, phi stays positive and a bounded."""
+    """rheology.fit_I_max = I_max holds phi(I), a(I) and the segregation drag at about their
+    values at I_max above it (:func:`feseg.physics.rheology.held_inertial_number`, a smooth
+    min; 0: off), so that at a free surface, where P -> 0 and I -> infinity, phi stays
+    positive, a bounded and the drag 1/eta finite."""
     from feseg.physics.rheology import held_inertial_number
+    from feseg.physics.segregation import held_shear_rate
 
     I = np.array([0.0, 0.1, 0.5, 1.0, 1.2, 2.0, 10.0, 470.0])
     np.testing.assert_array_equal(held_inertial_number(I, 0.0), I)
     held = held_inertial_number(I, 1.2)
     assert np.all(np.diff(held) > 0) and np.all(held <= np.minimum(I, 1.2) + 1e-15)
-    np.testing.assert_allclose(held[:3], I[:3], atol=2e-3)
+    np.testing.assert_allclose(held[:3], I[:3], rtol=2e-4)  # the bulk's I: (I / I_max)^8 / 8
     assert held[-1] == pytest.approx(1.2, abs=1e-5)
+    # the segregation drag's shear rate, gdot I_h / I: unchanged in the dense flow, and beyond
+    # I_max the rate that I_max gives at the same P (gdot I_max / I)
+    gdot = np.array([0.1, 0.2, 0.5, 1.0, 1.0, 2.0, 4.0, 10.0])
+    Ip = I + 1e-12  # I > 0 wherever gdot > 0
+    np.testing.assert_array_equal(held_shear_rate(gdot, Ip, 0.0), gdot)
+    g_h = held_shear_rate(gdot, Ip, 1.2)
+    np.testing.assert_allclose(g_h[1:3], gdot[1:3], rtol=2e-4)
+    assert g_h[-1] == pytest.approx(gdot[-1] * 1.2 / 470.0, rel=1e-5)
     with pytest.raises(ConfigError) as e:
         load_config({**_case(), "rheology": {"fit_I_max": -1.0}})
     assert e.value.key == "rheology.fit_I_max"

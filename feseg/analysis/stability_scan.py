@@ -54,7 +54,8 @@ def column_config(cfg: Config, t_end: float) -> Config:
     """The column (1D) configuration of ``cfg`` run to ``t_end``, quietly (its surface is
     free already: ``domain.surface`` back to its default)."""
     over = {"domain.kind": "column", "domain.surface": "lid", "domain.surface_tension": 0.0,
-            "numerics.surface_diffusion": 0.0, "numerics.t_end": float(t_end),
+            "numerics.surface_diffusion": 0.0, "numerics.grad_div": 0.0,
+            "numerics.t_end": float(t_end),
             "output.progress_every_s": 0.0}
     return load_config(dict(cfg.sections), over)
 

@@ -63,8 +63,10 @@ from feseg.physics import rheology
 from feseg.physics.closures import Closures
 from feseg.physics.entropy_viscosity import EntropyViscosity
 from feseg.physics.fluctuations import Fluctuations
+from feseg.physics.forms import grad_div_residual
 from feseg.physics.free_surface import FlatLid, GraphMap
 from feseg.physics.interface_sharpening import InterfaceSharpening
+from feseg.physics.kinematics import velocity_gradient
 from feseg.physics.mixture import GranularMixture, Mixture, Tests, mesh_jet
 
 MESH_AXES = ("y", "z")
@@ -272,6 +274,11 @@ class CrossSectionModel(ModelBase):
             if gamma > 0:
                 F += geo.capillary_residual(w_u, fem.Constant(self.msh, PETSc.ScalarType(
                     gamma)), self.ds_top, VELOCITY_AXES, self.MESH_AXES)
+        gamma_gd = self.cfg["numerics.grad_div"]
+        if gamma_gd > 0:
+            F += grad_div_residual(cl.L, velocity_gradient(w_u, self.MESH_AXES, VELOCITY_AXES,
+                                                           grad=geo.grad(w_u)),
+                                   fem.Constant(self.msh, PETSc.ScalarType(gamma_gd)), geo.dx)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
         grad_f = [ufl.grad(fi) for fi in cl.f[: self.N - 1]]

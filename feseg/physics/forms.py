@@ -54,6 +54,15 @@ def continuity_residual(L: Any, q: Any, dx: Any) -> Any:
     return -q * ufl.tr(L) * dx
 
 
+def grad_div_residual(L: Any, L_w: Any, gamma: Any, dx: Any) -> Any:
+    """Grad-div stabilisation gamma int div(u) div(w) dx (div = tr L): consistent (div u = 0
+    for the exact flow), it penalises the pointwise divergence that the Taylor-Hood pair
+    leaves (div u is zero only against the Q_{k-1} pressure space). That divergence is a
+    source of the species carried in conservative form, largest in the fluidised skin of a
+    free surface (``numerics.grad_div``; Olshanskii & Reusken 2004, John et al. 2017)."""
+    return gamma * ufl.tr(L) * ufl.tr(L_w) * dx
+
+
 def cauchy_stress(p: Any, tau: Any, beta: Any, normal3: Any) -> Any:
     """sigma = -p (I + beta n n) + tau: the isotropic pressure, the extra normal stress on planes
     parallel to the base (beta = a tan(theta) / (1 - a tan(theta)), so that the normal stress

@@ -230,7 +230,9 @@ class GranularMixture(Mixture):
         """J_i = f_i^+ v_i e_y - b gdot d^2 grad f_i with v_i of
         :mod:`feseg.physics.segregation`."""
         k, f = self.par, cl.f
-        cl.inv_eta = segregation.inverse_viscosity(cl.gdot, cl.mu, cl.P, k["pressure_floor"])
+        # the drag's shear rate at the held I (rheology.fit_I_max; 0: gdot as it is)
+        gdot_drag = segregation.held_shear_rate(cl.gdot, cl.I, self.cfg["rheology.fit_I_max"])
+        cl.inv_eta = segregation.inverse_viscosity(gdot_drag, cl.mu, cl.P, k["pressure_floor"])
         cl.D_f = segregation.diffusivity(cl.gdot, k["b"])
         fluxes, speeds = [], []
         for i in range(self.N - 1):

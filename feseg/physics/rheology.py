@@ -48,15 +48,16 @@ def anisotropy(I: Any, kind: str = "variable", a_constant: float = 0.35 / 3.0) -
 
 
 def held_inertial_number(I: Any, I_max: float) -> Any:
-    """I held at I_max above it (0: I as it is), smoothly: the smooth min
-    (I + I_max - sqrt((I - I_max)^2 + delta^2)) / 2, delta = 0.05 I_max. The argument of the
-    linear fits phi(I) and a(I) with ``rheology.fit_I_max``: beyond their range (I of order 1)
-    they would give phi < 0 and a large negative a at a free surface, where P -> 0 and
-    I -> infinity."""
+    """I held at I_max above it (0: I as it is), smoothly: I_h = I / (1 + (I / I_max)^8)^(1/8),
+    which rises monotonically to I_max, differs from I by the fraction (I / I_max)^8 / 8 below
+    it (with I_max = 1.2: 3e-10 at the bulk's I = 0.1, 1.1e-4 at I = 0.5) and is
+    2^(-1/8) I_max at I = I_max.
+    The argument of the linear fits phi(I) and a(I) and of the segregation drag with
+    ``rheology.fit_I_max``: beyond their range (I of order 1) the fits would give phi < 0 and
+    a large negative a at a free surface, where P -> 0 and I -> infinity."""
     if I_max <= 0:
         return I
-    delta = 0.05 * I_max
-    return 0.5 * (I + I_max - _sqrt((I - I_max) ** 2 + delta * delta))
+    return I / (1.0 + (I / I_max) ** 8) ** 0.125
 
 
 def smooth_max(x: Any, floor: float) -> Any:

@@ -28,6 +28,8 @@ from typing import Any
 
 import ufl
 
+from feseg.physics.rheology import held_inertial_number
+
 
 def mixture_mass(f: Sequence[Any], masses: Sequence[float]) -> Any:
     """m_mix = sum_j m_j f_j (mean particle mass; rho_mix = (6/pi) m_mix for d = 1)."""
@@ -74,6 +76,21 @@ def species_flux(seg_flux: Any, D: Any, normal: Any, grad_f_i: Any) -> Any:
     return seg_flux * normal - D * grad_f_i
 
 
+def held_shear_rate(shear_rate: Any, I: Any, I_max: float) -> Any:
+    """gdot I_h / I with I_h = :func:`feseg.physics.rheology.held_inertial_number` (I_max = 0:
+    gdot as it is): the shear rate at the same P whose inertial number is held at I_max.
+
+    The drag 1/eta = gdot / (mu P) of the intruder model is a dense-flow law. In the fluidised
+    skin of a free surface over an overturn (P -> 0, I ~ 1e4) gdot is ten times the bulk's, and
+    1/eta, so the segregation velocity, is a hundred times the bulk's: the heavy species is
+    swept out of the top node faster than the mesh resolves and f goes below 0 within 0.1 time
+    units (docs/model-2d.md, *Free surface*). Held at I_max (``rheology.fit_I_max``, which holds
+    phi(I) and a(I) too), 1/eta there is bounded by I_max / (mu d sqrt(rho P_s))."""
+    if I_max <= 0:
+        return shear_rate
+    return shear_rate * held_inertial_number(I, I_max) / I
+
+
 def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: Any = 0.0) -> Any:
     """1/eta = gdot / (mu P_s), P_s = (P^4 + P_floor^4)^(1/4): never divides by gdot -> 0.
 
@@ -92,6 +109,7 @@ def inverse_viscosity(shear_rate: Any, mu: Any, pressure: Any, floor: Any = 0.0)
 
 __all__ = [
     "diffusivity",
+    "held_shear_rate",
     "inverse_viscosity",
     "mixture_density",
     "mixture_mass",
