@@ -40,3 +40,23 @@ def test_stale_jacobian_is_refreshed_after_a_failed_solve():
     for key in ("ycom_light", "ycom_heavy", "v_avg", "h"):
         assert chord.rows[-1][key] == pytest.approx(newton.rows[-1][key], rel=1e-8)
     assert bare.stats.rejected > chord.stats.rejected
+
+
+def test_a_lag_does_not_leak_to_the_next_model_on_the_same_prefix():
+    """PETSc options live in one process-wide database: a model without a lag built after one
+    with a lag under the same options prefix must not inherit it. It did once (the stability
+    CLI's column after a lagged scan on ``feseg_stability_base_`` gave sigma off by 4e-5 in
+    the full suite), so every model sets the lag options, to PETSc's defaults when off."""
+    from petsc4py import PETSc
+
+    def build(lag: int, persists: bool) -> None:
+        cfg = load_config(CONFIG, {"numerics.jacobian_lag": lag,
+                                   "numerics.jacobian_lag_persists": persists})
+        ChuteModel(cfg, MPI.COMM_SELF, prefix="lag_leak_")
+
+    opts = PETSc.Options("lag_leak_")
+    build(10, True)
+    assert opts.getInt("snes_lag_jacobian") == 10 and opts.getBool("snes_lag_jacobian_persists")
+    build(1, False)
+    assert opts.getInt("snes_lag_jacobian") == 1
+    assert not opts.getBool("snes_lag_jacobian_persists")

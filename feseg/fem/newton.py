@@ -31,6 +31,11 @@ def newton_options(nu: dict, comm: MPI.Comm, saddle_point: bool) -> dict:
             "snes_max_it": nu["snes_max_it"], "snes_force_iteration": True,
             "snes_divergence_tolerance": -1,
             **ksp_options(nu["linear_solver"], comm, saddle_point)}
+    # the lag options are always set (to PETSc's defaults when off): options live in one
+    # process-wide database, and a prefix's lag left there by an earlier model with a lag would
+    # otherwise carry over to a later one without
+    opts["snes_lag_jacobian"] = 1
+    opts["snes_lag_jacobian_persists"] = False
     if nu["jacobian_contraction"] > 0:
         return opts
     if nu["jacobian_lag"] > 1:

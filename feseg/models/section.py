@@ -63,10 +63,8 @@ from feseg.physics import rheology
 from feseg.physics.closures import Closures
 from feseg.physics.entropy_viscosity import EntropyViscosity
 from feseg.physics.fluctuations import Fluctuations
-from feseg.physics.forms import grad_div_residual
 from feseg.physics.free_surface import FlatLid, GraphMap
 from feseg.physics.interface_sharpening import InterfaceSharpening
-from feseg.physics.kinematics import velocity_gradient
 from feseg.physics.mixture import GranularMixture, Mixture, Tests, mesh_jet
 
 MESH_AXES = ("y", "z")
@@ -266,19 +264,17 @@ class CrossSectionModel(ModelBase):
         f_t = self._species_rates(geo, cl, parts_n, parts_nm1)
         h = ufl.CellDiameter(self.msh) / self.k
         rate = 2.0 * a0 if self.stabilised else None
+        gamma_gd = self.cfg["numerics.grad_div"]
         F = self.physics.residual(cl, u_t, f_t, tests, geo.dx, supg_rate=rate, cell_size=h,
-                                  div=geo.div)
+                                  div=geo.div, grad_div=fem.Constant(
+                                      self.msh, PETSc.ScalarType(gamma_gd))
+                                  if gamma_gd > 0 else None)
         if self.free_surface:
             F += self._surface_rows(geo, cl, eta_t, rest[-1], w_f, rate)
             gamma = self.cfg["domain.surface_tension"]
             if gamma > 0:
                 F += geo.capillary_residual(w_u, fem.Constant(self.msh, PETSc.ScalarType(
                     gamma)), self.ds_top, VELOCITY_AXES, self.MESH_AXES)
-        gamma_gd = self.cfg["numerics.grad_div"]
-        if gamma_gd > 0:
-            F += grad_div_residual(cl.L, velocity_gradient(w_u, self.MESH_AXES, VELOCITY_AXES,
-                                                           grad=geo.grad(w_u)),
-                                   fem.Constant(self.msh, PETSc.ScalarType(gamma_gd)), geo.dx)
         if self.cfg["domain.sides"] == "friction":
             F += self.wall_friction(cl, tests.w_u)
         grad_f = [ufl.grad(fi) for fi in cl.f[: self.N - 1]]

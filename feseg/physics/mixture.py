@@ -37,6 +37,7 @@ from feseg.physics.forms import (
     cauchy_stress,
     continuity_residual,
     convective_acceleration,
+    grad_div_residual,
     lithostatic_residual,
     momentum_residual,
     species_residual,
@@ -141,13 +142,15 @@ class Mixture:
         raise NotImplementedError
 
     def residual(self, cl: Closures, u_t: Any, f_t: Sequence[Any], tests: Tests, dx: Any,
-                 supg_rate: Any = None, cell_size: Any = None, div: Any = ufl.div) -> Any:
+                 supg_rate: Any = None, cell_size: Any = None, div: Any = ufl.div,
+                 grad_div: Any = None) -> Any:
         """The weak form of every model, momentum + (continuity) + species (+ lithostatic):
 
             int rho_b (u_t + L u - g) . w + stress : grad w dx
               - int q tr L dx                                  (a pressure unknown)
               + sum_i int f_t,i w_i - (u_plane f_i + J_i) . grad w_i dx   (+ SUPG if supg_rate)
-              + int (d sigma_yy/dy + rho_b g cos theta) dq/dy dx   (the column's sigma_yy).
+              + int (d sigma_yy/dy + rho_b g cos theta) dq/dy dx   (the column's sigma_yy)
+              + gamma int tr(L) tr(L_w) dx                     (``grad_div`` = gamma).
 
         Without in-plane velocity (the column) L u and u_plane vanish and are left out. On a
         moving mesh (:mod:`feseg.physics.free_surface`) u_t and f_t are taken at fixed mesh
@@ -159,6 +162,8 @@ class Mixture:
         F = momentum_residual(cl.rho_b, acc, self.gravity(), tests.w_u, cl.stress, grad_w, dx)
         if cl.sigma_yy is None:
             F += continuity_residual(cl.L, tests.q, dx)
+        if grad_div is not None and self.in_plane:
+            F += grad_div_residual(cl.L, grad_w, grad_div, dx)
         for i in range(self.N - 1):
             fi = cl.f[i]
             F += species_residual(f_t[i], fi, tests.w_f[i], cl.fluxes[i], cl.u_plane, dx,
