@@ -42,7 +42,7 @@ import numpy as np
 
 from feseg.io.output import write_profile_csv as write_f
 from feseg.models.initial import Profile
-from feseg.params import Config, load_config
+from feseg.params import COLUMN_OFF, Config, load_config
 from feseg.run import Result
 from feseg.stepping.recorder import density_inversion
 
@@ -128,8 +128,7 @@ def write_profile_csv(profile: Profile, names: list[str], path: Path) -> tuple[P
 def column_config(cfg: Config, csv: Path, vcsv: Path, t_switch: float) -> Config:
     """The column continuing the section from the profiles ``csv`` (f) and ``vcsv`` (v_x) at
     ``t_switch`` to the same t_end."""
-    over = {"domain.kind": "column", "domain.surface": "lid", "domain.surface_tension": 0.0,
-            "numerics.surface_diffusion": 0.0, "numerics.grad_div": 0.0,
+    over = {"domain.kind": "column", **COLUMN_OFF,
             "handoff.to_column": False,
             "mixture.initial": str(csv),
             "mixture.initial_velocity": str(vcsv), "numerics.t_start": float(t_switch)}

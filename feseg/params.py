@@ -342,6 +342,12 @@ def _resolve_model_defaults(merged: dict) -> None:
         merged[sec][k] = values["column"] if pair is None else pair[0 if n <= 2 else 1]
 
 
+#: the keys a column does not take, at their off values: what a column built from a
+#: cross-section or box config (the linear theory's base, the hand-off) overrides
+COLUMN_OFF = {"domain.surface": "lid", "domain.surface_tension": 0.0,
+              "numerics.surface_diffusion": 0.0, "numerics.grad_div": 0.0}
+
+
 def _validate_surface(merged: dict) -> None:
     """domain.surface = "free" (:mod:`feseg.physics.free_surface`): a cross-section or a box,
     Galerkin or SUPG species transport, no fluctuations, no friction walls (their traction

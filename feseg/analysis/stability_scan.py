@@ -25,7 +25,7 @@ import numpy as np
 import ufl
 
 from feseg.analysis.linear_stability import FourierStability
-from feseg.params import Config, load_config
+from feseg.params import COLUMN_OFF, Config, load_config
 
 
 @dataclass
@@ -53,8 +53,7 @@ class Scan:
 def column_config(cfg: Config, t_end: float) -> Config:
     """The column (1D) configuration of ``cfg`` run to ``t_end``, quietly (its surface is
     free already: ``domain.surface`` back to its default)."""
-    over = {"domain.kind": "column", "domain.surface": "lid", "domain.surface_tension": 0.0,
-            "numerics.surface_diffusion": 0.0, "numerics.grad_div": 0.0,
+    over = {"domain.kind": "column", **COLUMN_OFF,
             "numerics.t_end": float(t_end),
             "output.progress_every_s": 0.0}
     return load_config(dict(cfg.sections), over)

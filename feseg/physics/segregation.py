@@ -81,8 +81,8 @@ def held_shear_rate(shear_rate: Any, I: Any, I_max: float) -> Any:
     gdot as it is): the shear rate at the same P whose inertial number is held at I_max.
 
     The drag 1/eta = gdot / (mu P) of the intruder model is a dense-flow law. In the fluidised
-    skin of a free surface over an overturn (P -> 0, I ~ 1e4) gdot is ten times the bulk's, and
-    1/eta, so the segregation velocity, is a hundred times the bulk's: the heavy species is
+    skin of a free surface over an overturn (P -> 0, I ~ 1.7e4) gdot is thirteen times that of
+    the node below, and 1/eta, so the segregation velocity, 25 times: the heavy species is
     swept out of the top node faster than the mesh resolves and f goes below 0 within 0.1 time
     units (docs/model-2d.md, *Free surface*). Held at I_max (``rheology.fit_I_max``, which holds
     phi(I) and a(I) too), 1/eta there is bounded by I_max / (mu d sqrt(rho P_s))."""
