@@ -116,8 +116,9 @@ def test_x_invariant_box_is_the_cross_section():
 
 
 #: a seeded random interface of oblique modes on 4 x 4 x 4 cells, with the Jacobian (and its
-#: LU) reused over 3 Newton iterations and across steps: 28 s instead of 61 s
-OBLIQUE = {"numerics__cells_x": 4, "numerics__cells": 4, "output__every": 2.0,
+#: LU) reused over 3 Newton iterations and across steps (to t = 4: 28 s instead of 61 s; the
+#: tests run to t = 1, 13 s)
+OBLIQUE = {"numerics__cells_x": 4, "numerics__cells": 4, "output__every": 0.5,
            "numerics__jacobian_lag": 3, "numerics__jacobian_lag_persists": True,
            "mixture__perturbation": {"amplitude": 0.5, "mode": 0, "seed": 3}}
 
@@ -128,9 +129,9 @@ def test_oblique_start_conserves_species_and_splits_its_energy():
     k_x != 0 motions appear, the split is exact (ke_kx0 + ke_kx_nonzero = the lumped-mass
     energy: the line grouping checked against a per-line loop, the weights against the volume),
     and the inventories stay constant."""
-    res = _overturn("box", "boxobl_", t_end=4.0, **OBLIQUE)
+    res = _overturn("box", "boxobl_", t_end=1.0, **OBLIQUE)
     rows = res.rows
-    # measured at t = 4: 8.3e-8 and 6.8e-8
+    # measured at t = 1: 9.9e-9 and 1.9e-9 (at t = 4: 6.8e-8 and 8.3e-8)
     assert rows[-1]["ke_kx_nonzero"] > 0.1 * rows[-1]["ke_kx0"] > 0
     for name in ("light", "heavy"):
         m = np.array([r[f"mean_f_{name}"] for r in rows])
@@ -173,9 +174,10 @@ def test_oblique_start_conserves_species_and_splits_its_energy():
 @pytest.mark.skipif(MPI.COMM_WORLD.size == 1, reason="compares 2 ranks with 1")
 def test_two_ranks_give_the_serial_box():
     world = MPI.COMM_WORLD
-    ref = _overturn("box", "boxmpi_ser_", MPI.COMM_SELF, t_end=4.0, **OBLIQUE).rows \
+    # to t = 1 (13 steps, 2 rejected): the start from rest, where the solves are hardest
+    ref = _overturn("box", "boxmpi_ser_", MPI.COMM_SELF, t_end=1.0, **OBLIQUE).rows \
         if world.rank == 0 else None
-    par = _overturn("box", "boxmpi_par_", world, t_end=4.0, **OBLIQUE).rows
+    par = _overturn("box", "boxmpi_par_", world, t_end=1.0, **OBLIQUE).rows
     if world.rank == 0:
         assert len(par) == len(ref)
         for a, b in zip(ref, par, strict=True):
@@ -236,8 +238,8 @@ def test_outputs_of_a_box_run(outdir):
     from feseg.io.plotting import plot_run
 
     cfg = _case("box", numerics__cells=4, numerics__cells_z=3, numerics__cells_x=5,
-                numerics__t_end=2.0, output__every=1.0, output__profile_times=[2.0],
-                output__xdmf_every=1.0, output__checkpoint_every=1.0,
+                numerics__t_end=1.0, output__every=0.5, output__profile_times=[1.0],
+                output__xdmf_every=0.5, output__checkpoint_every=0.5,
                 output__checkpoint_wall_s=0.0)
     cfg["mixture"].update(initial="light-near-base", interface_width=2.0,
                           perturbation={"amplitude": 0.5, "mode": 0, "seed": 3})
@@ -263,17 +265,17 @@ def test_outputs_of_a_box_run(outdir):
         assert {"snapshots.png", "snapshots_xy.png", "profiles.png"} <= written
     comm.Barrier()
     # the finished run's checkpoint is at t_end; a run cut short a step before the end (the
-    # tests' stand-in for a kill) leaves its last one past t = 1, and resumed to the same
-    # t_end = 2 it continues from there (not from t = 0) on the first run's steps to its last row
+    # tests' stand-in for a kill) leaves its last one past t = 0.5, and resumed to the same
+    # t_end = 1 it continues from there (not from t = 0) on the first run's steps to its last row
     if comm.rank == 0:
         with h5py.File(outdir / "checkpoint.h5") as fh:
-            assert fh.attrs["t"] == pytest.approx(2.0)
+            assert fh.attrs["t"] == pytest.approx(1.0)
     cut = outdir / "cut"
     simulate(load_config(copy.deepcopy(cfg)), cut, comm=comm, progress=False,
              prefix="boxcut_", stop_after_steps=first.stats.steps - 1)
     resumed = simulate(load_config(copy.deepcopy(cfg)), cut, comm=comm, progress=False,
                        prefix="boxres_", resume=True)
-    assert 1.0 <= resumed.rows[0]["t"] and resumed.rows[-1]["t"] == pytest.approx(2.0)
+    assert 0.5 <= resumed.rows[0]["t"] and resumed.rows[-1]["t"] == pytest.approx(1.0)
     a, b = first.rows[-1], resumed.rows[-1]
     assert b["steps"] == a["steps"]
     for key in ("h", "v_avg", "ycom_light", "ycom_heavy", "ke_kx0", "ke_kx_nonzero",
