@@ -324,9 +324,9 @@ def test_the_free_surface_speeds_up_the_overturn_a_little():
 
 def test_the_fits_are_held_beyond_their_range():
     """rheology.fit_I_max = I_max holds phi(I), a(I) and the segregation drag at about their
-    values at I_max above it (:func:`feseg.physics.rheology.held_inertial_number`, a smooth
-    min; 0: off), so that at a free surface, where P -> 0 and I -> infinity, phi stays
-    positive, a bounded and the drag 1/eta finite."""
+    values at I_max above it (:func:`feseg.physics.rheology.held_inertial_number`,
+    I / (1 + (I / I_max)^8)^(1/8); 0: off), so that at a free surface, where P -> 0 and
+    I -> infinity, phi stays positive, a bounded and the drag 1/eta finite."""
     from feseg.physics.rheology import held_inertial_number
     from feseg.physics.segregation import held_shear_rate
 
